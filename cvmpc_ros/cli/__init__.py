@@ -1,0 +1,1 @@
+"""The ``cvmpc`` command: thin subcommands over the core."""

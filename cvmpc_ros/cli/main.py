@@ -1,0 +1,52 @@
+"""``cvmpc`` — one command, one subcommand per job.
+
+Each subcommand lives in its own module under :mod:`cvmpc_ros.cli` and exposes
+``register(subparsers)``, which adds its parser and sets ``func(args) -> int``. A
+:class:`~cvmpc_ros.errors.CvmpcError` (bad input) is printed as one line on stderr with exit
+code 2 — never a traceback for a user mistake.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from cvmpc_ros import __version__
+from cvmpc_ros.errors import CvmpcError
+
+#: Subcommand modules, in the order ``--help`` lists them.
+SUBCOMMANDS = ("sim", "scene", "bench")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="cvmpc",
+        description=(
+            "Conservative Value MPC for the robot-waiter task on a Franka Panda. "
+            "Run 'cvmpc SUBCOMMAND --help' for each job's options."
+        ),
+    )
+    parser.add_argument("--version", action="version", version=f"cvmpc_ros {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND", required=True)
+    for name in SUBCOMMANDS:
+        importlib.import_module(f"cvmpc_ros.cli.{name}").register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CvmpcError as exc:
+        print(f"cvmpc {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"cvmpc {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

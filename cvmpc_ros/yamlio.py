@@ -1,0 +1,128 @@
+"""Reading YAML config files into typed values, with errors that name the field and the file."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from cvmpc_ros.errors import ConfigError
+
+
+def load_yaml(path: str | Path) -> dict[str, Any]:
+    """Load a YAML mapping; a missing file, a parse error or a non-mapping is a ConfigError."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigError("file does not exist", path=p)
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"not valid YAML: {exc}", path=p) from exc
+    if not isinstance(data, dict):
+        raise ConfigError("expected a mapping at the top level", path=p)
+    return data
+
+
+class Fields:
+    """Typed access to a mapping read from ``path``; every error names ``prefix.key`` and the file."""
+
+    def __init__(self, data: Mapping[str, Any], path: str | Path | None, prefix: str = ""):
+        self.data = data
+        self.path = path
+        self.prefix = prefix
+
+    def _name(self, key: str) -> str:
+        return f"{self.prefix}{key}"
+
+    def has(self, key: str) -> bool:
+        return key in self.data and self.data[key] is not None
+
+    def raw(self, key: str, default: Any = ...) -> Any:
+        if key not in self.data or self.data[key] is None:
+            if default is ...:
+                raise ConfigError("missing required field", path=self.path, field=self._name(key))
+            return default
+        return self.data[key]
+
+    def sub(self, key: str, default: Mapping[str, Any] | None = None) -> Fields:
+        v = self.raw(key, default if default is not None else ...)
+        if not isinstance(v, Mapping):
+            raise ConfigError("expected a mapping", path=self.path, field=self._name(key))
+        return Fields(v, self.path, self._name(key) + ".")
+
+    def str(self, key: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
+        v = self.raw(key, default)
+        if not isinstance(v, str):
+            raise ConfigError(f"expected a string, got {v!r}", path=self.path, field=self._name(key))
+        if choices is not None and v not in choices:
+            raise ConfigError(
+                f"'{v}' is not one of {', '.join(choices)}", path=self.path, field=self._name(key)
+            )
+        return v
+
+    def float(
+        self,
+        key: str,
+        default: Any = ...,
+        *,
+        gt: float | None = None,
+        ge: float | None = None,
+        le: float | None = None,
+    ) -> float:
+        v = self.raw(key, default)
+        return check_float(v, self._name(key), self.path, gt=gt, ge=ge, le=le)
+
+    def int(self, key: str, default: Any = ..., *, ge: int | None = None) -> int:
+        v = self.raw(key, default)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ConfigError(f"expected an integer, got {v!r}", path=self.path, field=self._name(key))
+        if ge is not None and v < ge:
+            raise ConfigError(f"must be >= {ge}, got {v}", path=self.path, field=self._name(key))
+        return v
+
+    def bool(self, key: str, default: Any = ...) -> bool:
+        v = self.raw(key, default)
+        if not isinstance(v, bool):
+            raise ConfigError(f"expected true/false, got {v!r}", path=self.path, field=self._name(key))
+        return v
+
+    def floats(
+        self, key: str, default: Any = ..., *, length: int | None = None, gt: float | None = None
+    ) -> tuple[float, ...]:
+        v = self.raw(key, default)
+        if isinstance(v, (str, bytes)) or not isinstance(v, Sequence):
+            raise ConfigError(f"expected a list of numbers, got {v!r}", path=self.path, field=self._name(key))
+        if length is not None and len(v) != length:
+            raise ConfigError(
+                f"expected {length} numbers, got {len(v)}", path=self.path, field=self._name(key)
+            )
+        return tuple(
+            check_float(x, f"{self._name(key)}[{i}]", self.path, gt=gt) for i, x in enumerate(v)
+        )
+
+
+def check_float(
+    v: Any,
+    name: str,
+    path: str | Path | None,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    le: float | None = None,
+) -> float:
+    """``v`` as a finite float within the bounds, else a ConfigError naming ``name``."""
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"expected a number, got {v!r}", path=path, field=name)
+    f = float(v)
+    if not math.isfinite(f):
+        raise ConfigError(f"must be finite, got {f}", path=path, field=name)
+    if gt is not None and not f > gt:
+        raise ConfigError(f"must be > {gt}, got {f}", path=path, field=name)
+    if ge is not None and not f >= ge:
+        raise ConfigError(f"must be >= {ge}, got {f}", path=path, field=name)
+    if le is not None and not f <= le:
+        raise ConfigError(f"must be <= {le}, got {f}", path=path, field=name)
+    return f
