@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import typing
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import yaml
 
 from cvmpc_ros.errors import ConfigError
+
+T = TypeVar("T")
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:
@@ -126,3 +130,47 @@ def check_float(
     if le is not None and not f <= le:
         raise ConfigError(f"must be <= {le}, got {f}", path=path, field=name)
     return f
+
+
+def dataclass_from_mapping(cls: type[T], data: Mapping[str, Any] | None, path: str | Path | None,
+                           prefix: str = "") -> T:
+    """Fill the frozen dataclass ``cls`` from ``data``; absent fields keep their defaults.
+
+    Supports float, int, bool, str and tuple[float, ...] fields. Unknown keys and ill-typed
+    values are ConfigErrors naming ``prefix + key`` and ``path``.
+    """
+    hints = typing.get_type_hints(cls)
+    data = data or {}
+    if not isinstance(data, Mapping):
+        raise ConfigError("expected a mapping", path=path, field=prefix.rstrip(".") or None)
+    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    for key in data:
+        if key not in names:
+            raise ConfigError(f"unknown field; known: {', '.join(sorted(names))}", path=path,
+                              field=f"{prefix}{key}")
+    f = Fields(data, path, prefix)
+    kw: dict[str, Any] = {}
+    for key in data:
+        hint = hints[key]
+        args = typing.get_args(hint)
+        if type(None) in args and len(args) == 2:  # Optional[X]
+            if data[key] is None:
+                kw[key] = None
+                continue
+            hint = next(a for a in args if a is not type(None))
+        if hint is float:
+            kw[key] = f.float(key)
+        elif hint is bool:
+            kw[key] = f.bool(key)
+        elif hint is int:
+            kw[key] = f.int(key)
+        elif hint is str:
+            kw[key] = f.str(key)
+        elif typing.get_origin(hint) is tuple:
+            kw[key] = f.floats(key)
+        else:
+            kw[key] = f.raw(key)
+    try:
+        return cls(**kw)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(str(exc), path=path, field=prefix.rstrip(".") or None) from exc

@@ -119,6 +119,15 @@ class TrayKinematics:
         lin = torch.linalg.cross(z, state.p.unsqueeze(-2) - origins, dim=-1)  # (..., nq, 3)
         return torch.cat([lin, z], dim=-1).transpose(-1, -2)
 
+    def forward_with_jacobian(
+        self, q: torch.Tensor, dq: torch.Tensor, ddq: torch.Tensor
+    ) -> tuple[TrayState, torch.Tensor]:
+        """Tray state and (..., 6, nq) Jacobian in one recursion."""
+        self._check(q)
+        state, z, origins = self._recurse(q, dq, ddq, need_axes=True)
+        lin = torch.linalg.cross(z, state.p.unsqueeze(-2) - origins, dim=-1)
+        return state, torch.cat([lin, z], dim=-1).transpose(-1, -2)
+
     def _chain(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         shape = q.shape[:-1]
         R = torch.eye(3, dtype=q.dtype, device=q.device).expand(*shape, 3, 3)

@@ -1,0 +1,135 @@
+"""Named controller configurations (``config/controllers/<name>.yaml``) as typed specs.
+
+A controller file holds the MPPI settings, the rollout's step schedule, the safety filter, and
+one section per cost term (a section that is absent or has weight 0 disables the term).
+``friction_cone`` may override the object's nominal properties (``nominal: {mu: 0.6}``): the
+biased demonstrator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cvmpc_ros.control.costs.friction_cone import FrictionConeCostConfig
+from cvmpc_ros.control.costs.goal import GoalCostConfig
+from cvmpc_ros.control.costs.joint_limits import JointLimitCostConfig
+from cvmpc_ros.control.costs.manipulability import ManipulabilityCostConfig
+from cvmpc_ros.control.costs.posture import PostureCostConfig
+from cvmpc_ros.control.costs.stop import StopCostConfig
+from cvmpc_ros.control.costs.tray_motion import OrientationCostConfig, TrayVelocityCostConfig
+from cvmpc_ros.control.friction import FrictionModelConfig
+from cvmpc_ros.control.safety import SafetyConfig
+from cvmpc_ros.errors import ConfigError
+from cvmpc_ros.mpc.optimizer import MPPIConfig
+from cvmpc_ros.paths import available_names, resolve_named
+from cvmpc_ros.yamlio import Fields, dataclass_from_mapping, load_yaml
+
+
+@dataclass(frozen=True)
+class RolloutConfig:
+    dt: float = 0.02  #: [s] control period = first step of the horizon
+    n_uniform: int = 10  #: [-] steps of length dt before the steps grow
+    dt_max: float = 0.1  #: [s] length of the last step
+    reanchor_tolerance: float = 0.05  #: [rad] re-start rollouts from the measured q beyond this
+
+
+@dataclass(frozen=True)
+class NominalObject:
+    """Overrides of the object's properties in the controller's model (None: the true value)."""
+
+    mu: float | None = None  #: [-]
+    mass: float | None = None  #: [kg]
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    name: str
+    description: str
+    mppi: MPPIConfig
+    rollout: RolloutConfig
+    safety: SafetyConfig
+    goal: GoalCostConfig
+    joint_limits: JointLimitCostConfig
+    stop: StopCostConfig
+    manipulability: ManipulabilityCostConfig | None
+    posture: PostureCostConfig | None
+    tray_velocity: TrayVelocityCostConfig | None
+    orientation: OrientationCostConfig | None
+    friction_cone: FrictionConeCostConfig | None
+    friction_model: FrictionModelConfig
+    nominal: NominalObject
+    source: Path | None = None
+    #: Sections this module does not know (a later component's, e.g. the value ensemble).
+    extra: tuple[tuple[str, Any], ...] = ()
+
+
+KNOWN = {"description", "mppi", "rollout", "safety", "goal", "joint_limits", "stop", "manipulability",
+         "posture", "tray_velocity", "orientation", "friction_cone", "friction_model", "nominal"}
+#: Sections owned by other components (validated there).
+EXTENSIONS = {"value_ensemble"}
+
+
+def controller_names() -> list[str]:
+    return available_names("controllers")
+
+
+def load_controller_spec(name_or_path: str | Path, *, mu: float | None = None) -> ControllerSpec:
+    """Load ``config/controllers/<name>.yaml`` (or a path).
+
+    Args:
+        mu: overrides the friction model's nominal mu (the biased demonstrator's belief).
+
+    Raises:
+        NotFoundError: unknown controller (lists the available ones).
+        ConfigError: naming the field and the file.
+    """
+    path = resolve_named("controller", "controllers", name_or_path)
+    data = load_yaml(path)
+    for key in data:
+        if key not in KNOWN | EXTENSIONS:
+            raise ConfigError(f"unknown section; known: {', '.join(sorted(KNOWN | EXTENSIONS))}",
+                              path=path, field=str(key))
+    f = Fields(data, path)
+
+    def opt(cls: type, key: str) -> Any:
+        if key not in data:
+            return None
+        cfg = dataclass_from_mapping(cls, data[key], path, f"{key}.")
+        return None if getattr(cfg, "weight", 1.0) == 0.0 else cfg
+
+    nominal = dataclass_from_mapping(NominalObject, data.get("nominal"), path, "nominal.")
+    if mu is not None:
+        if not mu > 0:
+            raise ConfigError(f"nominal mu must be > 0, got {mu}", field="nominal.mu", path=path)
+        nominal = NominalObject(mu=mu, mass=nominal.mass)
+    for k in ("mu", "mass"):
+        v = getattr(nominal, k)
+        if v is not None and not v > 0:
+            raise ConfigError(f"must be > 0, got {v}", path=path, field=f"nominal.{k}")
+    mppi = MPPIConfig.from_mapping(data.get("mppi") or {}, path, "mppi.")
+    spec = ControllerSpec(
+        name=path.stem,
+        description=f.str("description", ""),
+        mppi=mppi,
+        rollout=dataclass_from_mapping(RolloutConfig, data.get("rollout"), path, "rollout."),
+        safety=dataclass_from_mapping(SafetyConfig, data.get("safety"), path, "safety."),
+        goal=dataclass_from_mapping(GoalCostConfig, data.get("goal"), path, "goal."),
+        joint_limits=dataclass_from_mapping(JointLimitCostConfig, data.get("joint_limits"), path,
+                                            "joint_limits."),
+        stop=dataclass_from_mapping(StopCostConfig, data.get("stop"), path, "stop."),
+        manipulability=opt(ManipulabilityCostConfig, "manipulability"),
+        posture=opt(PostureCostConfig, "posture"),
+        tray_velocity=opt(TrayVelocityCostConfig, "tray_velocity"),
+        orientation=opt(OrientationCostConfig, "orientation"),
+        friction_cone=opt(FrictionConeCostConfig, "friction_cone"),
+        friction_model=dataclass_from_mapping(FrictionModelConfig, data.get("friction_model"), path,
+                                              "friction_model."),
+        nominal=nominal,
+        source=path,
+        extra=tuple((k, data[k]) for k in data if k in EXTENSIONS),
+    )
+    if spec.rollout.n_uniform > mppi.horizon:
+        raise ConfigError(f"exceeds the horizon {mppi.horizon}", path=path, field="rollout.n_uniform")
+    return spec
