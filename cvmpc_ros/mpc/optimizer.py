@@ -234,7 +234,11 @@ class MPPI:
         device, dtype: where every tensor of the optimizer lives (CPU or CUDA); the rollout
             receives actions on them.
 
-    Attributes after construction: ``nu``, ``N`` (``num_particles``), ``H`` (``horizon``).
+    Attributes: ``nu``, ``N`` (``num_particles``), ``H`` (``horizon``); ``mean`` ``(H, nu)``
+    the policy mean; ``std`` ``(nu,)``; ``kept`` ``(n_keep, H, nu)`` the sequences carried to the
+    next iteration; ``best_actions`` ``(H, nu)`` the lowest-cost particle of the last iteration;
+    ``lower``/``upper`` ``(nu,)`` the bounds (±inf without). The rollout's ``action_bounds`` are
+    read once, here; rebuild the optimizer to change them.
     """
 
     def __init__(

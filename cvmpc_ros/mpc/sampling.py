@@ -136,7 +136,8 @@ class HaltonBSplineNoise:
     ``antithetic`` (default; not in STORM): the set is ``M/2`` Halton draws and their negatives.
     A *fixed* set matters: MPPI moves the mean by ``std · Σ_n w_n ε_n``, and the weights are
     dominated by the curvature term ``εᵀQε`` of the cost, so an asymmetric set has a biased fixed
-    point (measured: a double integrator settling 2–6 cm off its target, at rest). With pairs
+    point (measured on the 2-D double integrator of the tests, 150 steps, seeds 0–9: a centred
+    non-antithetic set leaves it at rest 0.8–6 cm off its target; antithetic: ≤ 0.06 cm). With pairs
     ``±ε`` the curvature term is equal within each pair and, for a quadratic cost, the optimum is
     an exact fixed point. Without it the set is centred (its mean over particles subtracted).
 
