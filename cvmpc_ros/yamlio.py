@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import builtins
 import dataclasses
 import math
 import typing
@@ -33,33 +34,33 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
 class Fields:
     """Typed access to a mapping read from ``path``; every error names ``prefix.key`` and the file."""
 
-    def __init__(self, data: Mapping[str, Any], path: str | Path | None, prefix: str = ""):
+    def __init__(self, data: Mapping[str, Any], path: builtins.str | Path | None, prefix: builtins.str = ""):
         self.data = data
         self.path = path
         self.prefix = prefix
 
-    def _name(self, key: str) -> str:
+    def _name(self, key: builtins.str) -> builtins.str:
         return f"{self.prefix}{key}"
 
-    def has(self, key: str) -> bool:
+    def has(self, key: builtins.str) -> builtins.bool:
         return key in self.data and self.data[key] is not None
 
-    def raw(self, key: str, default: Any = ...) -> Any:
+    def raw(self, key: builtins.str, default: Any = ...) -> Any:
         if key not in self.data or self.data[key] is None:
             if default is ...:
                 raise ConfigError("missing required field", path=self.path, field=self._name(key))
             return default
         return self.data[key]
 
-    def sub(self, key: str, default: Mapping[str, Any] | None = None) -> Fields:
+    def sub(self, key: builtins.str, default: Mapping[str, Any] | None = None) -> Fields:
         v = self.raw(key, default if default is not None else ...)
         if not isinstance(v, Mapping):
             raise ConfigError("expected a mapping", path=self.path, field=self._name(key))
         return Fields(v, self.path, self._name(key) + ".")
 
-    def str(self, key: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
+    def str(self, key: builtins.str, default: Any = ..., choices: Sequence[str] | None = None) -> builtins.str:
         v = self.raw(key, default)
-        if not isinstance(v, str):
+        if not isinstance(v, builtins.str):
             raise ConfigError(f"expected a string, got {v!r}", path=self.path, field=self._name(key))
         if choices is not None and v not in choices:
             raise ConfigError(
@@ -69,33 +70,38 @@ class Fields:
 
     def float(
         self,
-        key: str,
+        key: builtins.str,
         default: Any = ...,
         *,
-        gt: float | None = None,
-        ge: float | None = None,
-        le: float | None = None,
-    ) -> float:
+        gt: builtins.float | None = None,
+        ge: builtins.float | None = None,
+        le: builtins.float | None = None,
+    ) -> builtins.float:
         v = self.raw(key, default)
         return check_float(v, self._name(key), self.path, gt=gt, ge=ge, le=le)
 
-    def int(self, key: str, default: Any = ..., *, ge: int | None = None) -> int:
+    def int(self, key: builtins.str, default: Any = ..., *, ge: builtins.int | None = None) -> builtins.int:
         v = self.raw(key, default)
-        if isinstance(v, bool) or not isinstance(v, int):
+        if isinstance(v, builtins.bool) or not isinstance(v, builtins.int):
             raise ConfigError(f"expected an integer, got {v!r}", path=self.path, field=self._name(key))
         if ge is not None and v < ge:
             raise ConfigError(f"must be >= {ge}, got {v}", path=self.path, field=self._name(key))
         return v
 
-    def bool(self, key: str, default: Any = ...) -> bool:
+    def bool(self, key: builtins.str, default: Any = ...) -> builtins.bool:
         v = self.raw(key, default)
-        if not isinstance(v, bool):
+        if not isinstance(v, builtins.bool):
             raise ConfigError(f"expected true/false, got {v!r}", path=self.path, field=self._name(key))
         return v
 
     def floats(
-        self, key: str, default: Any = ..., *, length: int | None = None, gt: float | None = None
-    ) -> tuple[float, ...]:
+        self,
+        key: builtins.str,
+        default: Any = ...,
+        *,
+        length: builtins.int | None = None,
+        gt: builtins.float | None = None,
+    ) -> tuple[builtins.float, ...]:
         v = self.raw(key, default)
         if isinstance(v, (str, bytes)) or not isinstance(v, Sequence):
             raise ConfigError(f"expected a list of numbers, got {v!r}", path=self.path, field=self._name(key))

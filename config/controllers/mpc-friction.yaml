@@ -8,7 +8,7 @@ mppi:
   beta: 5.0
   step_size_mean: 0.9
   step_size_cov: 0.1        # adapt the std: large while moving, small for the final approach
-  init_std: 0.5             # [rad/s^2] sampling std of the joint accelerations
+  init_std: 1.5             # [rad/s^2] sampling std of the joint accelerations
   min_std: 0.05             # [rad/s^2]
   noise: halton_bspline
   num_knots: 4

@@ -17,7 +17,7 @@ from cvmpc_ros import __version__
 from cvmpc_ros.errors import CvmpcError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-SUBCOMMANDS = ("sim", "scene", "bench")
+SUBCOMMANDS = ("sim", "scene", "eval", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

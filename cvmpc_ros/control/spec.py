@@ -96,7 +96,7 @@ def load_controller_spec(name_or_path: str | Path, *, mu: float | None = None) -
     def opt(cls: type, key: str) -> Any:
         if key not in data:
             return None
-        cfg = dataclass_from_mapping(cls, data[key], path, f"{key}.")
+        cfg: Any = dataclass_from_mapping(cls, data[key], path, f"{key}.")
         return None if getattr(cfg, "weight", 1.0) == 0.0 else cfg
 
     nominal = dataclass_from_mapping(NominalObject, data.get("nominal"), path, "nominal.")

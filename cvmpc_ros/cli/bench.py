@@ -1,0 +1,147 @@
+"""``cvmpc bench``: speed figures, each measured in this run (ratios from the same run)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+BUDGET_MS = 20.0  #: [ms] one period of the 50 Hz control loop
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="benchmarks: kinematics, physics, tracking, MPC step per controller",
+        description=(
+            "Measure on this machine: batched tray kinematics throughput (10,000 states) against "
+            "Pinocchio's per-state loop; lockstep physics speed against real time; the emulated "
+            "joint controller's tracking error; and the median / p95 MPC step of each controller "
+            "at its default N and H with its share of the 20 ms budget of a 50 Hz loop."
+        ),
+    )
+    p.add_argument("--json", type=Path, default=None, help="write every printed figure here")
+    p.add_argument("--steps", type=int, default=100, help="MPC steps timed per controller")
+    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--only", nargs="*", default=None,
+                   choices=("kinematics", "physics", "tracking", "mpc_step", "optimizer"),
+                   help="run only these sections")
+    p.set_defaults(func=run)
+
+
+def bench_kinematics(device: str, batch: int = 10_000, repeats: int = 20) -> dict[str, Any]:
+    import torch
+
+    from cvmpc_ros.robot.kinematics import TrayKinematics
+    from cvmpc_ros.robot.model import build_panda_model
+
+    panda = build_panda_model()
+    rng = np.random.default_rng(0)
+    q = rng.uniform(panda.q_lower, panda.q_upper, (batch, 7))
+    dq = rng.uniform(-2, 2, (batch, 7))
+    ddq = rng.uniform(-10, 10, (batch, 7))
+    out: dict[str, Any] = {"batch": batch, "device": device}
+    for name, dt in (("float32", torch.float32), ("float64", torch.float64)):
+        kin = TrayKinematics(panda, dtype=dt, device=device)
+        Q, DQ, DDQ = (torch.tensor(x, dtype=dt, device=device) for x in (q, dq, ddq))
+        for _ in range(3):
+            kin(Q, DQ, DDQ)
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            kin(Q, DQ, DDQ)
+            if device.startswith("cuda"):
+                torch.cuda.synchronize()
+            ts.append(time.perf_counter() - t0)
+        med = float(np.median(ts))
+        out[name] = {"ms": med * 1e3, "states_per_s": batch / med}
+    n_pin = 2000
+    t0 = time.perf_counter()
+    for b in range(n_pin):
+        panda.tray_state(q[b], dq[b], ddq[b])
+    per = (time.perf_counter() - t0) / n_pin
+    out["pinocchio_loop"] = {"us_per_state": per * 1e6, "states_per_s": 1.0 / per,
+                             "note": "Python loop over pin.forwardKinematics + frame velocity/acceleration/Jacobian"}
+    out["speedup_float32_vs_pinocchio_loop"] = out["float32"]["states_per_s"] / out["pinocchio_loop"]["states_per_s"]
+    return out
+
+
+def bench_mpc_steps(device: str, steps: int) -> dict[str, Any]:
+    import torch
+
+    from cvmpc_ros.control.factory import make_controller
+    from cvmpc_ros.control.spec import controller_names
+    from cvmpc_ros.objects import load_object
+
+    obj = load_object("cube")
+    out: dict[str, Any] = {}
+    for name in controller_names():
+        ctrl = make_controller(name, obj, device=device)
+        q = ctrl.panda.config.home_q("center")
+        ctrl.reset(q)
+        ctrl.set_goal(np.array([0.45, 0.3, 0.5]))
+        dq = np.zeros(7)
+        ts = []
+        for k in range(steps + 10):
+            r = ctrl.step(q, dq)
+            q, dq = r.command.q, r.command.dq
+            if k >= 10:
+                ts.append(r.step_ms)
+        out[name] = {"median_ms": float(np.median(ts)), "p95_ms": float(np.percentile(ts, 95)),
+                     "N": ctrl.spec.mppi.num_particles, "H": ctrl.spec.mppi.horizon, "device": device,
+                     "budget_share": float(np.median(ts)) / BUDGET_MS, "threads": torch.get_num_threads()}
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    torch.set_num_threads(args.threads)
+    want = set(args.only or ("kinematics", "physics", "tracking", "mpc_step", "optimizer"))
+    res: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                                       "torch": torch.__version__, "threads": args.threads}}
+    if "kinematics" in want:
+        k = bench_kinematics(args.device)
+        res["kinematics"] = k
+        print(f"kinematics  batch {k['batch']}: float32 {k['float32']['ms']:.1f} ms "
+              f"({k['float32']['states_per_s'] / 1e6:.2f} M states/s), float64 {k['float64']['ms']:.1f} ms; "
+              f"Pinocchio loop {k['pinocchio_loop']['us_per_state']:.1f} us/state -> "
+              f"batched float32 is {k['speedup_float32_vs_pinocchio_loop']:.0f}x")
+    if "physics" in want:
+        from sim_bridge.bench import bench_physics
+
+        ph = bench_physics()
+        res["physics"] = ph
+        print("physics     " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
+                                         for k, v in ph.items()))
+    if "tracking" in want:
+        from sim_bridge.bench import tracking_report
+
+        tr = tracking_report()
+        res["tracking"] = tr
+        print("tracking    " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
+                                         for k, v in tr.items()))
+    if "optimizer" in want:
+        from cvmpc_ros.mpc.bench import bench_optimizer_overhead
+
+        ob = bench_optimizer_overhead(N=200, H=20, nu=7, device=args.device)
+        res["optimizer"] = ob
+        print(f"optimizer   overhead (N 200, H 20, trivial cost) {ob['overhead_ms']:.2f} ms / step")
+    if "mpc_step" in want:
+        ms = bench_mpc_steps(args.device, args.steps)
+        res["mpc_step"] = ms
+        for name, m in ms.items():
+            print(f"mpc_step    {name:<16} median {m['median_ms']:5.1f} ms  p95 {m['p95_ms']:5.1f} ms  "
+                  f"N {m['N']} H {m['H']} {m['device']}  = {100 * m['budget_share']:.0f} % of the 20 ms budget")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(res, indent=1, default=float))
+        print(f"wrote {args.json}")
+    return 0

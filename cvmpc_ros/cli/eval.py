@@ -1,0 +1,101 @@
+"""``cvmpc eval``: run a controller for N episodes in the lockstep simulator; the paper's metrics."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "eval",
+        help="evaluate a controller on random goals in the lockstep simulator",
+        description=(
+            "Run CONTROLLER for --episodes episodes to random goals in the workspace box "
+            "(config/workspace.yaml, goals drawn from --seed) and report the paper's metrics: "
+            "success rate, and over successful episodes the max tilt, max ||v|| and max ||w|| "
+            "as mean +- standard error, plus slip, time to goal and MPC step time. An episode "
+            "succeeds when the tray is within 2 cm of the goal with ||[v; w]|| < 0.02 and the "
+            "object slipped < 2 cm (and did not tip or fall)."
+        ),
+    )
+    p.add_argument("--controller", required=True, help="name in config/controllers/ or a YAML path")
+    p.add_argument("--object", default="cube", help="object name in config/objects/ or a YAML path")
+    p.add_argument("--episodes", type=int, default=60)
+    p.add_argument("--seed", type=int, default=0, help="seeds the goals and the MPC noise")
+    p.add_argument("--start", choices=("center", "left"), default="center",
+                   help="start region; 'left' sends goals to the right half (paper case study 2)")
+    p.add_argument("--time-limit", type=float, default=8.0, help="[s] per episode")
+    p.add_argument("--mu", type=float, default=None, help="the controller's nominal mu (biased model)")
+    p.add_argument("--workers", type=int, default=1, help="processes to spread episodes over")
+    p.add_argument("--device", default="cpu", help="torch device for the MPC (cpu, cuda)")
+    p.add_argument("--json", type=Path, default=None, help="write the summary and episodes here")
+    p.add_argument("--plot", type=Path, default=None, help="PNG of tilt, speed, slip over time")
+    p.set_defaults(func=run)
+
+
+def _fmt(m: dict[str, float], digits: int = 2) -> str:
+    if math.isnan(m["mean"]):
+        return "-"
+    return f"{m['mean']:.{digits}f} ± {m['sem']:.{digits}f}"
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from cvmpc_ros.control.factory import make_controller
+    from cvmpc_ros.errors import InputError
+    from cvmpc_ros.evaluation.runner import EvalConfig, evaluate
+    from cvmpc_ros.objects import load_object
+
+    if args.episodes < 1:
+        raise InputError("--episodes must be >= 1")
+    if args.time_limit <= 0:
+        raise InputError("--time-limit must be > 0")
+    if args.workers < 1:
+        raise InputError("--workers must be >= 1")
+    # Fail fast on a bad name/object/config, before any worker starts.
+    obj = load_object(args.object)
+    make_controller(args.controller, obj, mu=args.mu, device=args.device)
+    cfg = EvalConfig(controller=str(args.controller), object=str(args.object), episodes=args.episodes,
+                     seed=args.seed, start=args.start, time_limit=args.time_limit, mu=args.mu,
+                     workers=args.workers, device=args.device)
+    bar = tqdm(total=args.episodes, desc=f"eval {args.controller}", unit="ep", file=sys.stderr)
+    n_ok = 0
+
+    def progress(_i: int, r: Any) -> None:
+        nonlocal n_ok
+        n_ok += int(r.success)
+        bar.update(1)
+        bar.set_postfix(success=f"{n_ok}/{bar.n}")
+
+    summary, episodes = evaluate(cfg, progress)
+    bar.close()
+    m = summary["metrics"]
+    rate = summary["success_rate"]
+    assert isinstance(m, dict) and isinstance(rate, float)
+    rows = [
+        ("controller", str(args.controller)), ("object", f"{obj.name} (mu {obj.mu})"),
+        ("episodes", f"{len(episodes)} (seed {args.seed}, start {args.start})"),
+        ("success", f"{100 * rate:.1f} %  failures: {summary['failures'] or '-'}"),
+        ("alpha_max [deg]", _fmt(m["alpha_max_deg"])), ("||v||_max [m/s]", _fmt(m["v_max"])),
+        ("||w||_max [rad/s]", _fmt(m["omega_max"])), ("time to goal [s]", _fmt(m["time_s"])),
+        ("slip (all) [mm]", _fmt({k: v * 1e3 for k, v in m["slip_m"].items()}, 1)),
+        ("MPC step [ms]", _fmt(m["step_ms"], 1)),
+    ]
+    w = max(len(k) for k, _ in rows)
+    for k, v in rows:
+        print(f"{k:<{w}}  {v}")
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=1))
+        print(f"wrote {args.json}")
+    if args.plot is not None:
+        from cvmpc_ros.evaluation.plots import plot_episodes
+
+        print(f"wrote {plot_episodes(episodes, args.plot, f'{args.controller} on {obj.name}')}")
+    return 0

@@ -1,0 +1,1 @@
+"""Experiment harness: episodes in the lockstep simulator and the paper's metrics."""

@@ -1,0 +1,102 @@
+"""``cvmpc eval``'s engine: goals from a seed, episodes over worker processes, a summary."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from cvmpc_ros.evaluation.metrics import EpisodeResult, summarize
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    controller: str
+    object: str  #: name or YAML path
+    episodes: int = 60
+    seed: int = 0
+    start: str = "center"  #: 'center' or 'left'
+    time_limit: float = 8.0  #: [s] per episode
+    mu: float | None = None  #: the controller's nominal mu (None: the object's)
+    workers: int = 1
+    trace_episodes: int = 4  #: keep time series of the first few (for --plot)
+    device: str = "cpu"
+
+
+def episode_goals(cfg: EvalConfig) -> list[np.ndarray]:
+    """The episode goals: uniform in the workspace box, from ``cfg.seed`` alone."""
+    import torch
+
+    from cvmpc_ros.control.workspace import load_workspace
+    from cvmpc_ros.robot.kinematics import TrayKinematics
+    from cvmpc_ros.robot.model import build_panda_model
+
+    panda = build_panda_model()
+    q0 = torch.tensor(panda.config.home_q(cfg.start))
+    start_p = TrayKinematics(panda, dtype=torch.float64).pose(q0)[0].numpy()
+    ws = load_workspace()
+    rng = np.random.default_rng(cfg.seed)
+    return [ws.sample(rng, start_p, cfg.start) for _ in range(cfg.episodes)]
+
+
+_WORKER: dict[str, object] = {}
+
+
+def _init_worker(cfg: EvalConfig, threads: int) -> None:
+    import torch
+
+    from cvmpc_ros.control.factory import make_controller
+    from cvmpc_ros.objects import load_object
+    from sim_bridge.simulator import Simulator
+
+    torch.set_num_threads(threads)
+    obj = load_object(cfg.object)
+    _WORKER["obj"] = obj
+    _WORKER["ctrl"] = make_controller(cfg.controller, obj, mu=cfg.mu, device=cfg.device)
+    _WORKER["sim"] = Simulator(obj)
+    _WORKER["cfg"] = cfg
+
+
+def _run_one(args: tuple[int, list[float]]) -> tuple[int, EpisodeResult]:
+    from cvmpc_ros.evaluation.episode import run_episode
+
+    i, goal = args
+    cfg: EvalConfig = _WORKER["cfg"]  # type: ignore[assignment]
+    res = run_episode(_WORKER["ctrl"], _WORKER["sim"], _WORKER["obj"], np.array(goal),  # type: ignore[arg-type]
+                      start=cfg.start, seed=cfg.seed * 100_003 + i, time_limit=cfg.time_limit,
+                      keep_trace=i < cfg.trace_episodes)
+    return i, res
+
+
+def iter_episodes(cfg: EvalConfig) -> Iterator[tuple[int, EpisodeResult]]:
+    """Yield (index, result) as episodes finish (any order with several workers)."""
+    goals = [g.tolist() for g in episode_goals(cfg)]
+    jobs = list(enumerate(goals))
+    if cfg.workers <= 1:
+        _init_worker(cfg, threads=max(1, min(2, os.cpu_count() or 1)))
+        for job in jobs:
+            yield _run_one(job)
+        return
+    with ProcessPoolExecutor(cfg.workers, initializer=_init_worker, initargs=(cfg, 1)) as pool:
+        yield from pool.map(_run_one, jobs)
+
+
+def evaluate(cfg: EvalConfig, progress: Callable[[int, EpisodeResult], None] | None = None
+             ) -> tuple[dict[str, object], list[EpisodeResult]]:
+    """Run every episode; returns the JSON-ready summary and the per-episode results in order."""
+    results: dict[int, EpisodeResult] = {}
+    for i, r in iter_episodes(cfg):
+        results[i] = r
+        if progress is not None:
+            progress(i, r)
+    episodes = [results[i] for i in sorted(results)]
+    summary: dict[str, object] = {
+        "controller": cfg.controller, "object": cfg.object, "seed": cfg.seed, "start": cfg.start,
+        "mu_nominal": cfg.mu, "time_limit_s": cfg.time_limit,
+    }
+    summary.update(summarize(episodes))
+    summary["episodes"] = [e.to_json() for e in episodes]
+    return summary, episodes
