@@ -29,6 +29,7 @@ gravity-compensated, so a force ``SLIDE_TRAY_MASS * a`` on a joint accelerates i
 from __future__ import annotations
 
 import re
+import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -144,8 +145,45 @@ class Scene:
     home_key: int
 
     def to_xml(self) -> str:
-        """The scene as a standalone MJCF string (absolute mesh paths)."""
-        return str(self.spec.to_xml())
+        """The scene as a standalone MJCF string (absolute mesh paths).
+
+        MuJoCo's XML writer keeps 6 significant digits; the body placements, inertials and the
+        keyframe are rewritten at full double precision from the compiled model, so the file
+        compiles to the same kinematics as :attr:`model` (to ~1e-15, not ~1e-6).
+        """
+        return _full_precision_xml(str(self.spec.to_xml()), self.model)
+
+
+def _fmt(values: np.ndarray) -> str:
+    return " ".join(f"{float(v):.17g}" for v in np.ravel(values))
+
+
+def _full_precision_xml(xml: str, model: mujoco.MjModel) -> str:
+    """``xml`` with body pos/quat, inertials and keyframes set at full precision from ``model``."""
+    root = ET.fromstring(xml)
+    for el in root.iter("body"):
+        name = el.get("name")
+        bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name) if name else -1
+        if bid <= 0:
+            continue
+        el.set("pos", _fmt(model.body_pos[bid]))
+        el.set("quat", _fmt(model.body_quat[bid]))
+        for key in ("euler", "axisangle", "xyaxes", "zaxis"):
+            el.attrib.pop(key, None)
+        inertial = el.find("inertial")
+        if inertial is not None:
+            inertial.attrib.clear()
+            inertial.set("pos", _fmt(model.body_ipos[bid]))
+            inertial.set("quat", _fmt(model.body_iquat[bid]))
+            inertial.set("mass", _fmt(model.body_mass[bid : bid + 1]))
+            inertial.set("diaginertia", _fmt(model.body_inertia[bid]))
+    for el in root.iter("key"):
+        name = el.get("name")
+        kid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_KEY, name) if name else -1
+        if kid >= 0:
+            el.set("qpos", _fmt(model.key_qpos[kid]))
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="unicode") + "\n"
 
 
 def _mat_to_quat(rot: np.ndarray) -> np.ndarray:
