@@ -1,0 +1,213 @@
+"""ROS message <-> numpy conversions, in one place, usable without a running ROS graph.
+
+Only message classes are imported (no ``rclpy.init``), so every function here is unit-testable
+on plain messages. Conventions:
+
+* joint vectors are (nq,) float64 arrays in the *configured* joint order (``joint_names``),
+  whatever order a message lists its joints in;
+* quaternions are w-x-y-z (the MuJoCo / core convention); ROS messages store x-y-z-w;
+* stamps are float seconds; ``builtin_interfaces/Time`` is (sec, nanosec).
+
+Invalid input raises :class:`cvmpc_ros.errors.InputError` with a message naming what was wrong.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import PoseStamped
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from cvmpc_ros.errors import InputError
+
+__all__ = [
+    "duration_to_sec",
+    "joint_state_to_arrays",
+    "joint_trajectory_to_command",
+    "pose_stamped_to_arrays",
+    "sec_to_duration",
+    "sec_to_time",
+    "time_to_sec",
+    "to_joint_state",
+    "to_joint_trajectory",
+    "to_pose_stamped",
+]
+
+_NS = 1_000_000_000
+
+
+# ---------------------------------------------------------------- time
+def sec_to_time(t: float) -> Time:
+    """Float seconds -> ``builtin_interfaces/Time`` (rounded to the nearest nanosecond).
+
+    Raises:
+        InputError: negative or non-finite ``t``.
+    """
+    t = float(t)
+    if not math.isfinite(t) or t < 0.0:
+        raise InputError(f"time stamp must be finite and >= 0, got {t}")
+    ns = round(t * _NS)
+    return Time(sec=ns // _NS, nanosec=ns % _NS)
+
+
+def time_to_sec(stamp: Time) -> float:
+    """``builtin_interfaces/Time`` -> float seconds."""
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def sec_to_duration(t: float) -> Duration:
+    """Float seconds (may be negative) -> ``builtin_interfaces/Duration``."""
+    t = float(t)
+    if not math.isfinite(t):
+        raise InputError(f"duration must be finite, got {t}")
+    ns = round(t * _NS)
+    return Duration(sec=ns // _NS, nanosec=ns % _NS)
+
+
+def duration_to_sec(d: Duration) -> float:
+    """``builtin_interfaces/Duration`` -> float seconds."""
+    return float(d.sec) + float(d.nanosec) * 1e-9
+
+
+def _header(stamp: float | Time, frame_id: str = "") -> Header:
+    return Header(stamp=stamp if isinstance(stamp, Time) else sec_to_time(stamp), frame_id=frame_id)
+
+
+# ---------------------------------------------------------------- helpers
+def _index(msg_names: Sequence[str], joint_names: Sequence[str], what: str) -> list[int]:
+    """Positions in ``msg_names`` of each of ``joint_names`` (InputError naming a missing joint)."""
+    pos = {n: i for i, n in enumerate(msg_names)}
+    if len(pos) != len(msg_names):
+        raise InputError(f"{what}: duplicate joint names in {list(msg_names)}")
+    missing = [n for n in joint_names if n not in pos]
+    if missing:
+        raise InputError(f"{what}: missing joint(s) {', '.join(missing)} (got {list(msg_names)})")
+    return [pos[n] for n in joint_names]
+
+
+def _pick(values: Sequence[float], idx: list[int], n_names: int, field: str, what: str) -> np.ndarray:
+    a = np.asarray(values, dtype=np.float64)
+    if a.shape != (n_names,):
+        raise InputError(f"{what}: {field} has {a.size} entries for {n_names} joint names")
+    out = a[idx]
+    if not np.all(np.isfinite(out)):
+        raise InputError(f"{what}: non-finite {field} {out.tolist()}")
+    return out
+
+
+def _vec(v: object, n: int, name: str) -> np.ndarray:
+    a = np.asarray(v, dtype=np.float64)
+    if a.shape != (n,):
+        raise InputError(f"{name}: expected shape ({n},), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{name}: non-finite values {a.tolist()}")
+    return a
+
+
+# ---------------------------------------------------------------- JointState
+def joint_state_to_arrays(msg: JointState, joint_names: Sequence[str]
+                          ) -> tuple[np.ndarray, np.ndarray, float]:
+    """``sensor_msgs/JointState`` -> (q, dq, stamp [s]) in the order of ``joint_names``.
+
+    Extra joints in the message are ignored. An empty ``velocity`` gives dq = 0.
+
+    Raises:
+        InputError: a configured joint is missing (named), lengths disagree, or values are non-finite.
+    """
+    idx = _index(msg.name, joint_names, "JointState")
+    n = len(msg.name)
+    q = _pick(msg.position, idx, n, "position", "JointState")
+    if len(msg.velocity) == 0:
+        dq = np.zeros(len(joint_names))
+    else:
+        dq = _pick(msg.velocity, idx, n, "velocity", "JointState")
+    return q, dq, time_to_sec(msg.header.stamp)
+
+
+def to_joint_state(q: Sequence[float] | np.ndarray, dq: Sequence[float] | np.ndarray,
+                   stamp: float | Time, joint_names: Sequence[str],
+                   effort: Sequence[float] | np.ndarray | None = None) -> JointState:
+    """(q, dq, stamp) -> ``sensor_msgs/JointState`` with ``joint_names`` (effort optional)."""
+    n = len(joint_names)
+    msg = JointState(header=_header(stamp))
+    msg.name = list(joint_names)
+    msg.position = _vec(q, n, "q").tolist()
+    msg.velocity = _vec(dq, n, "dq").tolist()
+    if effort is not None:
+        msg.effort = _vec(effort, n, "effort").tolist()
+    return msg
+
+
+# ---------------------------------------------------------------- JointTrajectory (one point)
+def joint_trajectory_to_command(msg: JointTrajectory, joint_names: Sequence[str]
+                                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """A one-point ``trajectory_msgs/JointTrajectory`` -> (q, dq, ddq, stamp [s]).
+
+    The joints are reordered to ``joint_names``; empty velocities / accelerations mean zeros.
+
+    Raises:
+        InputError: not exactly one point, joint names not the configured set, wrong lengths, or
+            non-finite values.
+    """
+    what = "JointTrajectory"
+    if len(msg.points) != 1:
+        raise InputError(f"{what}: expected exactly one point, got {len(msg.points)}")
+    if sorted(msg.joint_names) != sorted(joint_names):
+        extra = sorted(set(msg.joint_names) - set(joint_names))
+        missing = sorted(set(joint_names) - set(msg.joint_names))
+        raise InputError(f"{what}: joint names do not match the configured joints "
+                         f"(missing {missing}, unexpected {extra})")
+    idx = _index(msg.joint_names, joint_names, what)
+    n = len(msg.joint_names)
+    p = msg.points[0]
+    q = _pick(p.positions, idx, n, "positions", what)
+    dq = np.zeros(n) if len(p.velocities) == 0 else _pick(p.velocities, idx, n, "velocities", what)
+    ddq = np.zeros(n) if len(p.accelerations) == 0 else _pick(p.accelerations, idx, n, "accelerations", what)
+    return q, dq, ddq, time_to_sec(msg.header.stamp)
+
+
+def to_joint_trajectory(q: Sequence[float] | np.ndarray, dq: Sequence[float] | np.ndarray,
+                        ddq: Sequence[float] | np.ndarray, joint_names: Sequence[str],
+                        stamp: float | Time = 0.0, time_from_start: float = 0.0) -> JointTrajectory:
+    """(q, dq, ddq) -> a one-point ``trajectory_msgs/JointTrajectory`` stamped ``stamp``."""
+    n = len(joint_names)
+    pt = JointTrajectoryPoint(
+        positions=_vec(q, n, "q").tolist(),
+        velocities=_vec(dq, n, "dq").tolist(),
+        accelerations=_vec(ddq, n, "ddq").tolist(),
+        time_from_start=sec_to_duration(time_from_start),
+    )
+    return JointTrajectory(header=_header(stamp), joint_names=list(joint_names), points=[pt])
+
+
+# ---------------------------------------------------------------- PoseStamped
+def to_pose_stamped(position: Sequence[float] | np.ndarray, quat_wxyz: Sequence[float] | np.ndarray,
+                    frame_id: str, stamp: float | Time) -> PoseStamped:
+    """(position (3,), quaternion w-x-y-z, frame, stamp) -> ``geometry_msgs/PoseStamped``."""
+    p = _vec(position, 3, "position")
+    w, x, y, z = _vec(quat_wxyz, 4, "quaternion").tolist()
+    msg = PoseStamped(header=_header(stamp, frame_id))
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = p.tolist()
+    o = msg.pose.orientation
+    o.w, o.x, o.y, o.z = w, x, y, z
+    return msg
+
+
+def pose_stamped_to_arrays(msg: PoseStamped) -> tuple[np.ndarray, np.ndarray, str, float]:
+    """``geometry_msgs/PoseStamped`` -> (position (3,), unit quaternion w-x-y-z, frame_id, stamp [s]).
+
+    Raises:
+        InputError: non-finite values or a (near-)zero quaternion; others are normalised.
+    """
+    pp, o = msg.pose.position, msg.pose.orientation
+    p = _vec([pp.x, pp.y, pp.z], 3, "PoseStamped position")
+    qv = _vec([o.w, o.x, o.y, o.z], 4, "PoseStamped orientation")
+    norm = float(np.linalg.norm(qv))
+    if norm < 1e-9:
+        raise InputError("PoseStamped orientation: zero quaternion")
+    return p, qv / norm, msg.header.frame_id, time_to_sec(msg.header.stamp)

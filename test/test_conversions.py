@@ -1,0 +1,180 @@
+"""ROS message <-> numpy conversions: round trips and the error cases (message classes only, no graph)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from builtin_interfaces.msg import Time
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from cvmpc_ros.errors import CvmpcError, InputError
+from cvmpc_ros.nodes.conversions import (
+    duration_to_sec,
+    joint_state_to_arrays,
+    joint_trajectory_to_command,
+    pose_stamped_to_arrays,
+    sec_to_duration,
+    sec_to_time,
+    time_to_sec,
+    to_joint_state,
+    to_joint_trajectory,
+    to_pose_stamped,
+)
+
+NAMES = [f"panda_joint{i}" for i in range(1, 8)]
+
+
+def test_input_error_is_a_cvmpc_error() -> None:
+    assert issubclass(InputError, CvmpcError)
+
+
+@pytest.mark.parametrize("t", [0.0, 1e-9, 0.02, 1.5, 12345.999999999])
+def test_time_round_trip(t: float) -> None:
+    st = sec_to_time(t)
+    assert 0 <= st.nanosec < 1_000_000_000
+    assert time_to_sec(st) == pytest.approx(t, abs=1e-9)
+
+
+def test_time_rounds_carry_into_seconds() -> None:
+    st = sec_to_time(2.9999999999)
+    assert (st.sec, st.nanosec) == (3, 0)
+
+
+@pytest.mark.parametrize("t", [-0.1, math.nan, math.inf])
+def test_time_rejects_bad(t: float) -> None:
+    with pytest.raises(InputError):
+        sec_to_time(t)
+
+
+@pytest.mark.parametrize("t", [0.0, 0.25, -0.25, -1.5])
+def test_duration_round_trip(t: float) -> None:
+    assert duration_to_sec(sec_to_duration(t)) == pytest.approx(t, abs=1e-9)
+
+
+def test_joint_state_round_trip(rng: np.random.Generator) -> None:
+    q, dq = rng.normal(size=7), rng.normal(size=7)
+    msg = to_joint_state(q, dq, 3.25, NAMES, effort=np.ones(7))
+    assert list(msg.name) == NAMES and list(msg.effort) == [1.0] * 7
+    q2, dq2, t = joint_state_to_arrays(msg, NAMES)
+    np.testing.assert_array_equal(q2, q)
+    np.testing.assert_array_equal(dq2, dq)
+    assert t == pytest.approx(3.25)
+
+
+def test_joint_state_reorders_by_name_and_ignores_extras(rng: np.random.Generator) -> None:
+    q, dq = rng.normal(size=7), rng.normal(size=7)
+    perm = rng.permutation(7)
+    msg = JointState()
+    msg.name = [NAMES[i] for i in perm] + ["panda_finger_joint1"]
+    msg.position = [*q[perm].tolist(), 0.04]
+    msg.velocity = [*dq[perm].tolist(), 0.0]
+    q2, dq2, _ = joint_state_to_arrays(msg, NAMES)
+    np.testing.assert_array_equal(q2, q)
+    np.testing.assert_array_equal(dq2, dq)
+
+
+def test_joint_state_empty_velocity_is_zero() -> None:
+    msg = JointState(name=NAMES, position=[0.1] * 7)
+    _, dq, _ = joint_state_to_arrays(msg, NAMES)
+    np.testing.assert_array_equal(dq, np.zeros(7))
+
+
+def test_joint_state_missing_joint_is_named() -> None:
+    msg = JointState(name=NAMES[:6], position=[0.0] * 6, velocity=[0.0] * 6)
+    with pytest.raises(InputError, match="panda_joint7"):
+        joint_state_to_arrays(msg, NAMES)
+
+
+def test_joint_state_bad_length_and_nan() -> None:
+    with pytest.raises(InputError, match="position"):
+        joint_state_to_arrays(JointState(name=NAMES, position=[0.0] * 6), NAMES)
+    with pytest.raises(InputError, match="non-finite"):
+        joint_state_to_arrays(JointState(name=NAMES, position=[0.0] * 6 + [math.nan]), NAMES)
+
+
+def test_joint_trajectory_round_trip(rng: np.random.Generator) -> None:
+    q, dq, ddq = rng.normal(size=(3, 7))
+    msg = to_joint_trajectory(q, dq, ddq, NAMES, stamp=7.5, time_from_start=0.02)
+    assert len(msg.points) == 1
+    assert duration_to_sec(msg.points[0].time_from_start) == pytest.approx(0.02)
+    q2, dq2, ddq2, t = joint_trajectory_to_command(msg, NAMES)
+    np.testing.assert_array_equal(q2, q)
+    np.testing.assert_array_equal(dq2, dq)
+    np.testing.assert_array_equal(ddq2, ddq)
+    assert t == pytest.approx(7.5)
+
+
+def test_joint_trajectory_reorders_and_defaults_zero() -> None:
+    q = np.arange(7.0)
+    msg = JointTrajectory(joint_names=NAMES[::-1],
+                          points=[JointTrajectoryPoint(positions=q[::-1].tolist())])
+    q2, dq2, ddq2, _ = joint_trajectory_to_command(msg, NAMES)
+    np.testing.assert_array_equal(q2, q)
+    np.testing.assert_array_equal(dq2, np.zeros(7))
+    np.testing.assert_array_equal(ddq2, np.zeros(7))
+
+
+def _traj(n_points: int = 1, names: list[str] | None = None, value: float = 0.0) -> JointTrajectory:
+    names = NAMES if names is None else names
+    pt = JointTrajectoryPoint(positions=[value] * len(names), velocities=[0.0] * len(names))
+    return JointTrajectory(joint_names=names, points=[pt] * n_points)
+
+
+@pytest.mark.parametrize("n", [0, 2])
+def test_joint_trajectory_needs_one_point(n: int) -> None:
+    with pytest.raises(InputError, match="exactly one point"):
+        joint_trajectory_to_command(_traj(n), NAMES)
+
+
+def test_joint_trajectory_wrong_joints() -> None:
+    with pytest.raises(InputError, match="panda_joint7"):
+        joint_trajectory_to_command(_traj(names=NAMES[:6]), NAMES)
+    with pytest.raises(InputError, match="elbow"):
+        joint_trajectory_to_command(_traj(names=[*NAMES[:6], "elbow"]), NAMES)
+    with pytest.raises(InputError):
+        joint_trajectory_to_command(_traj(names=[*NAMES[:6], "panda_joint1"]), NAMES)
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_joint_trajectory_non_finite(value: float) -> None:
+    with pytest.raises(InputError, match="non-finite"):
+        joint_trajectory_to_command(_traj(value=value), NAMES)
+
+
+def test_joint_trajectory_bad_lengths() -> None:
+    msg = _traj()
+    msg.points[0].accelerations = [0.0] * 3
+    with pytest.raises(InputError, match="accelerations"):
+        joint_trajectory_to_command(msg, NAMES)
+
+
+def test_to_joint_trajectory_rejects_nan() -> None:
+    with pytest.raises(InputError):
+        to_joint_trajectory([math.nan] * 7, [0.0] * 7, [0.0] * 7, NAMES)
+
+
+def test_pose_round_trip() -> None:
+    p = np.array([0.4, -0.1, 0.6])
+    quat = np.array([0.5, 0.5, -0.5, 0.5])  # w-x-y-z
+    msg = to_pose_stamped(p, quat, "world", 1.0)
+    assert msg.header.frame_id == "world"
+    assert (msg.pose.orientation.w, msg.pose.orientation.x) == (0.5, 0.5)
+    p2, q2, frame, t = pose_stamped_to_arrays(msg)
+    np.testing.assert_array_equal(p2, p)
+    np.testing.assert_allclose(q2, quat)
+    assert frame == "world" and t == pytest.approx(1.0)
+
+
+def test_pose_normalises_and_rejects_zero() -> None:
+    msg = to_pose_stamped([0, 0, 0], [2.0, 0, 0, 0], "tray", Time(sec=1))
+    _, q, _, _ = pose_stamped_to_arrays(msg)
+    np.testing.assert_allclose(q, [1.0, 0, 0, 0])
+    msg.pose.orientation.w = 0.0
+    with pytest.raises(InputError, match="zero quaternion"):
+        pose_stamped_to_arrays(msg)
+    msg.pose.position.x = math.nan
+    with pytest.raises(InputError):
+        pose_stamped_to_arrays(msg)
