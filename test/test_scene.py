@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from cvmpc_ros.cli import scene as scene_cli
+from cvmpc_ros.cli.main import main
 from cvmpc_ros.errors import NotFoundError
 from cvmpc_ros.robot.config import load_panda_config
 from cvmpc_ros.robot.model import PandaModel
@@ -26,7 +27,12 @@ from sim_bridge.scene import (
 
 
 def _cvmpc_scene(*argv: str) -> int:
-    """Run the ``scene`` subcommand through its own register() (as cvmpc_ros.cli.main does)."""
+    """``cvmpc scene ARGV`` in-process (the console script calls the same main)."""
+    return main(["scene", *argv])
+
+
+def _scene_func(*argv: str) -> int:
+    """The subcommand's func alone (raises instead of printing), via its register()."""
     parser = argparse.ArgumentParser(prog="cvmpc")
     scene_cli.register(parser.add_subparsers(dest="command", required=True))
     args = parser.parse_args(["scene", *argv])
@@ -47,7 +53,7 @@ def _id(m: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
     return int(i)
 
 
-def test_cli_writes_loadable_xml(xml_model: mujoco.MjModel, capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_writes_loadable_xml(xml_model: mujoco.MjModel) -> None:
     m = xml_model
     _id(m, mujoco.mjtObj.mjOBJ_BODY, TRAY_BODY)
     ob = _id(m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
@@ -65,11 +71,15 @@ def test_cli_writes_loadable_xml(xml_model: mujoco.MjModel, capsys: pytest.Captu
 
 def test_cli_prints_and_rejects_unknown_object(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "s.xml"
-    _cvmpc_scene("--object", "can", "--out", str(out))
+    assert _cvmpc_scene("--object", "can", "--out", str(out)) == 0
     printed = capsys.readouterr().out
     assert str(out) in printed and "can" in printed, f"printed: {printed!r}"
+    rc = _cvmpc_scene("--object", "no_such_object", "--out", str(tmp_path / "x.xml"))
+    err = capsys.readouterr().err
+    assert rc == 2 and "no_such_object" in err and "cube" in err, f"rc {rc}, stderr {err!r}"
+    assert not (tmp_path / "x.xml").exists(), "wrote a file for an unknown object"
     with pytest.raises(NotFoundError):
-        _cvmpc_scene("--object", "no_such_object", "--out", str(tmp_path / "x.xml"))
+        _scene_func("--object", "no_such_object", "--out", str(tmp_path / "x.xml"))
 
 
 def test_xml_mesh_paths_are_absolute(tmp_path: Path) -> None:
