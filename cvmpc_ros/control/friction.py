@@ -79,6 +79,7 @@ class FrictionConeModel:
         self._Apinv_T = t(np.linalg.pinv(A).T)  # (3, n)
         perp = np.stack([-pts[:, 1], pts[:, 0]], axis=1)  # z x r_i, (n, 2)
         self._torsion = t(perp / np.sum(pts[:, :2] ** 2))  # (n, 2) per unit torsion
+        self._pts_xy = t(pts[:, :2])  # (n, 2)
         if self.cfg.distribution not in ("proportional", "pinv"):
             raise ValueError(f"unknown contact-force distribution '{self.cfg.distribution}'")
         self._forces = self._forces_pinv if self.cfg.distribution == "pinv" else self._forces_prop
@@ -118,7 +119,11 @@ class FrictionConeModel:
         load = torch.clamp(fn, min=0.0)
         total = load.sum(-1, keepdim=True)
         share = torch.where(total > 0, load / torch.clamp(total, min=1e-12), 1.0 / self.n_contacts)
-        ft = share.unsqueeze(-1) * f[..., None, :2] + tau_o[..., 2, None, None] * self._torsion
+        ft = share.unsqueeze(-1) * f[..., None, :2]  # (..., n, 2)
+        # The load-weighted split has a torsion of its own about O; the min-norm torsion share
+        # makes up the difference, so sum r_i x f_i = tau_O exactly.
+        tz = (self._pts_xy[:, 0] * ft[..., 1] - self._pts_xy[:, 1] * ft[..., 0]).sum(-1)
+        ft = ft + (tau_o[..., 2] - tz)[..., None, None] * self._torsion
         return torch.cat([ft, fn.unsqueeze(-1)], dim=-1)
 
     def violation(self, tray: TrayState) -> torch.Tensor:

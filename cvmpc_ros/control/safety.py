@@ -83,14 +83,17 @@ class SafetyFilter:
             reasons.append("acceleration")
         ddq = a
         dq_new = dq + ddq * dt
-        # Velocity, and the velocity from which the arm can still stop before a position limit.
+        # Velocity, and the velocity from which the arm can still stop before a position limit
+        # braking at half the acceleration limit (the other half keeps the bound trackable).
         room_hi = np.maximum(self.hi - q, 0.0)
         room_lo = np.maximum(q - self.lo, 0.0)
-        v_hi = np.minimum(self.v_max, np.sqrt(2.0 * self.a_max * room_hi))
-        v_lo = np.minimum(self.v_max, np.sqrt(2.0 * self.a_max * room_lo))
+        v_hi = np.minimum(self.v_max, np.sqrt(self.a_max * room_hi))
+        v_lo = np.minimum(self.v_max, np.sqrt(self.a_max * room_lo))
         dq_c = np.clip(dq_new, -v_lo, v_hi)
         if not np.array_equal(dq_c, dq_new):
             reasons.append("velocity")
+            # Never brake harder than the acceleration limit to get there.
+            dq_c = dq + np.clip((dq_c - dq) / dt, -self.a_max, self.a_max) * dt
         q_new = q + dq_c * dt
         q_c = np.clip(q_new, self.lo, self.hi)
         if not np.array_equal(q_c, q_new):

@@ -1,0 +1,90 @@
+"""The Panda rollout, named controllers and their bad-input errors; one closed-loop episode."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from cvmpc_ros.cli.main import main as cvmpc
+from cvmpc_ros.control.factory import make_controller
+from cvmpc_ros.control.rollout import RolloutState
+from cvmpc_ros.control.spec import controller_names, load_controller_spec
+from cvmpc_ros.errors import ConfigError, InputError, NotFoundError
+
+
+def test_rollout_is_semi_implicit_euler(panda) -> None:  # type: ignore[no-untyped-def]
+    ctrl = make_controller("mpc-friction", "cube", panda=panda, dtype=torch.float64)
+    r = ctrl.rollout
+    q0 = torch.tensor(panda.config.home_q("center"))
+    dq0 = torch.linspace(-0.2, 0.2, 7, dtype=torch.float64)
+    acts = torch.randn(3, r.horizon, 7, dtype=torch.float64)
+    q, dq = r.integrate(q0, dq0, acts)
+    qe, dqe = q0.clone(), dq0.clone()
+    for h in range(r.horizon):
+        dqe = dqe + acts[:, h] * r.dt[h]
+        qe = qe + dqe * r.dt[h]
+        assert torch.allclose(q[:, h], qe) and torch.allclose(dq[:, h], dqe)
+    st = RolloutState(q=q0, dq=dq0, goal=torch.tensor([0.5, 0.2, 0.5], dtype=torch.float64))
+    terms = r.cost_terms(st, acts)
+    assert set(terms) >= {"goal", "joint_limits", "stop", "friction_cone"}
+    assert all(v.shape == (3, r.horizon) and bool(torch.isfinite(v).all()) for v in terms.values())
+
+
+def test_every_shipped_controller_loads() -> None:
+    names = controller_names()
+    assert {"mpc-friction", "mpc-biased", "mpc-orientation", "mpc-goal"} <= set(names)
+    for n in names:
+        spec = load_controller_spec(n)
+        assert spec.mppi.num_particles >= 1 and spec.description
+    assert load_controller_spec("mpc-biased").nominal.mu == 0.6
+    assert load_controller_spec("mpc-goal").friction_cone is None
+
+
+def test_bad_inputs(panda, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(NotFoundError, match="mpc-friction"):
+        make_controller("no-such-controller", "cube", panda=panda)
+    with pytest.raises(NotFoundError, match="cube"):
+        make_controller("mpc-friction", "no-such-object", panda=panda)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("mppi: {num_particles: -3}\n")
+    with pytest.raises(ConfigError, match=r"mppi.num_particles.*bad.yaml"):
+        load_controller_spec(bad)
+    bad.write_text("goal: {wieght: 3}\n")
+    with pytest.raises(ConfigError, match=r"goal.wieght"):
+        load_controller_spec(bad)
+    ctrl = make_controller("mpc-friction", "cube", panda=panda)
+    with pytest.raises(InputError, match="outside the workspace"):
+        ctrl.set_goal(np.array([2.0, 0.0, 0.5]))
+    with pytest.raises(InputError, match="not finite"):
+        ctrl.set_goal(np.array([0.5, np.nan, 0.5]))
+    ctrl.set_goal(np.array([0.5, 0.2, 0.5]))
+    with pytest.raises(InputError, match="non-finite joint state"):
+        ctrl.step(np.full(7, np.nan), np.zeros(7))
+
+
+def test_cli_errors_are_one_line(capsys) -> None:  # type: ignore[no-untyped-def]
+    assert cvmpc(["eval", "--controller", "nope", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown controller 'nope'" in err and "Traceback" not in err
+    assert cvmpc(["eval", "--controller", "mpc-friction", "--object", "nope", "--episodes", "1"]) == 2
+    assert "unknown object 'nope'" in capsys.readouterr().err
+
+
+def test_eval_one_episode_json(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A real closed-loop episode: MPC + MuJoCo, judged by ground truth, written as the documented JSON."""
+    pytest.importorskip("mujoco")
+    import json
+
+    out = tmp_path / "r.json"
+    png = tmp_path / "r.png"
+    assert cvmpc(["eval", "--controller", "mpc-friction", "--episodes", "1", "--seed", "3",
+                  "--json", str(out), "--plot", str(png)]) == 0
+    r = json.loads(out.read_text())
+    assert {"controller", "object", "seed", "n_episodes", "success_rate", "metrics", "episodes"} <= set(r)
+    assert set(r["metrics"]) >= {"alpha_max_deg", "v_max", "omega_max", "step_ms"}
+    ep = r["episodes"][0]
+    assert {"goal", "success", "reached", "slip_m", "time_s", "alpha_max_deg", "v_max", "omega_max"} <= set(ep)
+    assert ep["success"], f"the demonstrator failed a single episode: {ep}"
+    assert ep["slip_m"] < 0.02 and ep["v_max"] > 0.2, ep
+    assert png.stat().st_size > 10_000
