@@ -1,0 +1,167 @@
+"""The sim_bridge node over real DDS: lockstep commands, /joint_states, /sim/slip and ~/reset.
+
+The node runs as a subprocess in sync (lockstep) mode on a private ROS_DOMAIN_ID with discovery
+limited to localhost; this process talks to it through its own rclpy context in the same domain.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from cvmpc_ros.robot.config import load_panda_config
+
+REPO = Path(__file__).resolve().parents[1]
+PERIOD = 0.02  # [s] control period of config/sim.yaml
+N_MOVE = 25  # commands of the joint-1 motion
+N_HOLD = 5  # commands holding its end
+DELTA = 0.05  # [rad] joint-1 motion
+TRACK_TOL = 0.005  # [rad] |q1 - target| after the motion and the hold
+
+
+def _domain_id() -> int:
+    return 1 + (os.getpid() * 7 + 13) % 100
+
+
+def _bridge_cmd() -> list[str]:
+    script = Path(sys.executable).parent / "sim_bridge"
+    return [str(script)] if script.exists() else [sys.executable, "-m", "sim_bridge.node"]
+
+
+def test_help_exits_zero_and_lists_topics() -> None:
+    r = subprocess.run([*_bridge_cmd(), "--help"], capture_output=True, text=True, timeout=60, cwd=REPO)
+    assert r.returncode == 0, r.stderr
+    for word in ("joint_command", "/joint_states", "/sim/slip", "~/reset", "sync", "command_timeout"):
+        assert word in r.stdout
+
+
+def _min_jerk(k: int, n: int) -> tuple[float, float, float]:
+    """Position fraction, velocity [1/s] and acceleration [1/s^2] of a min-jerk 0->1 over n periods."""
+    tt = n * PERIOD
+    s = min(max(k / n, 0.0), 1.0)
+    return (10 * s**3 - 15 * s**4 + 6 * s**5,
+            (30 * s**2 - 60 * s**3 + 30 * s**4) / tt,
+            (60 * s - 180 * s**2 + 120 * s**3) / tt**2)
+
+
+@pytest.fixture(scope="module")
+def ros() -> Iterator[dict[str, Any]]:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    dom = _domain_id()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([*_bridge_cmd(), "--ros-args", "-p", "sync:=true"], cwd=REPO, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    ctx = rclpy.Context()
+    try:
+        rclpy.init(context=ctx, domain_id=dom)
+        node = rclpy.create_node("test_sim_bridge", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        yield {"proc": proc, "node": node, "ex": ex}
+    finally:
+        if old is None:
+            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        else:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(timeout=5)
+        if proc.stdout is not None:
+            out = proc.stdout.read()
+            if out:
+                print("sim_bridge output:\n" + out)
+            proc.stdout.close()
+        rclpy.try_shutdown(context=ctx)
+
+
+def _spin_until(ros: dict[str, Any], cond: Callable[[], bool], timeout: float, what: str) -> None:
+    t_end = time.monotonic() + timeout
+    while not cond():
+        assert ros["proc"].poll() is None, f"sim_bridge exited with {ros['proc'].returncode}"
+        assert time.monotonic() < t_end, f"timed out after {timeout} s waiting for {what}"
+        ros["ex"].spin_once(timeout_sec=0.05)
+
+
+@pytest.mark.ros
+def test_lockstep_commands_slip_and_reset(ros: dict[str, Any]) -> None:
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+    from std_srvs.srv import Trigger
+    from trajectory_msgs.msg import JointTrajectory
+
+    from cvmpc_ros.nodes.conversions import joint_state_to_arrays, to_joint_trajectory
+
+    cfg = load_panda_config()
+    names = list(cfg.joint_names)
+    home = cfg.home_q("center")
+    node = ros["node"]
+    states: list[tuple[np.ndarray, np.ndarray, float, list[str]]] = []
+    slips: list[float] = []
+
+    def on_js(m: JointState) -> None:
+        q, dq, t = joint_state_to_arrays(m, names)
+        states.append((q, dq, t, list(m.name)))
+
+    node.create_subscription(JointState, "/joint_states", on_js, 10)
+    node.create_subscription(Float64, "/sim/slip", lambda m: slips.append(m.data), 10)
+    pub = node.create_publisher(JointTrajectory, "joint_command", 10)
+    reset = node.create_client(Trigger, "/sim_bridge/reset")
+
+    # the idle beacon (2 Hz, sync mode) gives the first state; then wait for the command subscriber
+    _spin_until(ros, lambda: len(states) > 0, 30.0, "the first /joint_states")
+    _spin_until(ros, lambda: pub.get_subscription_count() > 0, 10.0, "sim_bridge's joint_command subscription")
+    q0, _, t0, names0 = states[-1]
+    assert names0 == names
+    np.testing.assert_allclose(q0, home, atol=1e-9)
+
+    stamps = []
+    for k in range(1, N_MOVE + N_HOLD + 1):
+        s, ds, dds = _min_jerk(k, N_MOVE)
+        q, dq, ddq = home.copy(), np.zeros(7), np.zeros(7)
+        q[0] += DELTA * s
+        dq[0] = DELTA * ds
+        ddq[0] = DELTA * dds
+        t_prev = states[-1][2]
+        pub.publish(to_joint_trajectory(q, dq, ddq, names, stamp=t_prev + PERIOD))
+        _spin_until(ros, lambda t_prev=t_prev: states[-1][2] > t_prev + 1e-6, 10.0, f"the state after command {k}")
+        stamps.append(states[-1][2])
+
+    # exactly one period per command
+    np.testing.assert_allclose(np.diff([t0, *stamps]), PERIOD, atol=1e-6)
+    q_end = states[-1][0]
+    assert abs(q_end[0] - (home[0] + DELTA)) < TRACK_TOL, f"joint 1 at {q_end[0] - home[0]:.4f} rad of {DELTA}"
+    np.testing.assert_allclose(q_end[1:], home[1:], atol=TRACK_TOL)
+    _spin_until(ros, lambda: len(slips) >= N_MOVE + N_HOLD, 5.0, "/sim/slip")
+    print(f"joint-1 error {q_end[0] - home[0] - DELTA:+.2e} rad, others max {np.abs(q_end[1:] - home[1:]).max():.2e} "
+          f"rad, max slip {max(slips):.2e} m")
+    assert max(slips) < 1e-3, f"slip {max(slips) * 1e3:.3f} mm"
+
+    # ~/reset puts joint 1 back (and the clock keeps counting)
+    assert reset.wait_for_service(timeout_sec=10.0)
+    fut = reset.call_async(Trigger.Request())
+    _spin_until(ros, fut.done, 10.0, "the ~/reset response")
+    assert fut.result().success, fut.result().message
+    n = len(states)
+    _spin_until(ros, lambda: len(states) > n, 5.0, "a state after the reset")
+    q_r, dq_r, t_r, _ = states[-1]
+    np.testing.assert_allclose(q_r, home, atol=1e-9)
+    np.testing.assert_allclose(dq_r, 0.0, atol=1e-12)
+    assert t_r >= stamps[-1]
