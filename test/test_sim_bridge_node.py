@@ -53,15 +53,17 @@ def _min_jerk(k: int, n: int) -> tuple[float, float, float]:
             (60 * s - 180 * s**2 + 120 * s**3) / tt**2)
 
 
-@pytest.fixture(scope="module")
-def ros() -> Iterator[dict[str, Any]]:
+@pytest.fixture
+def ros(request: pytest.FixtureRequest) -> Iterator[dict[str, Any]]:
+    """A sim_bridge subprocess (``request.param``: sync) and an rclpy node in its private domain."""
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
-    dom = _domain_id()
+    sync = bool(request.param)
+    dom = _domain_id() + (0 if sync else 100)  # each test its own domain (1..200 of the 0..232 allowed)
     env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([*_bridge_cmd(), "--ros-args", "-p", "sync:=true"], cwd=REPO, env=env,
+    proc = subprocess.Popen([*_bridge_cmd(), "--ros-args", "-p", f"sync:={str(sync).lower()}"], cwd=REPO, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -101,6 +103,7 @@ def _spin_until(ros: dict[str, Any], cond: Callable[[], bool], timeout: float, w
 
 
 @pytest.mark.ros
+@pytest.mark.parametrize("ros", [True], indirect=True)
 def test_lockstep_commands_slip_and_reset(ros: dict[str, Any]) -> None:
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
@@ -165,3 +168,55 @@ def test_lockstep_commands_slip_and_reset(ros: dict[str, Any]) -> None:
     np.testing.assert_allclose(q_r, home, atol=1e-9)
     np.testing.assert_allclose(dq_r, 0.0, atol=1e-12)
     assert t_r >= stamps[-1]
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize("ros", [False], indirect=True)
+def test_real_time_drops_bad_commands_and_brakes_after_timeout(ros: dict[str, Any]) -> None:
+    """Real time: invalid commands are dropped; a single moving command is extrapolated for
+    command_timeout (0.1 s) and then braked to rest within the acceleration limits."""
+    from sensor_msgs.msg import JointState
+    from trajectory_msgs.msg import JointTrajectory
+
+    from cvmpc_ros.nodes.conversions import joint_state_to_arrays, to_joint_trajectory
+
+    cfg = load_panda_config()
+    names = list(cfg.joint_names)
+    home = cfg.home_q("center")
+    node = ros["node"]
+    states: list[tuple[np.ndarray, np.ndarray, float]] = []
+    node.create_subscription(JointState, "/joint_states",
+                             lambda m: states.append(joint_state_to_arrays(m, names)), 10)
+    pub = node.create_publisher(JointTrajectory, "joint_command", 10)
+    _spin_until(ros, lambda: len(states) > 0, 30.0, "the first /joint_states")
+    _spin_until(ros, lambda: pub.get_subscription_count() > 0, 10.0, "sim_bridge's joint_command subscription")
+
+    bad = to_joint_trajectory(home, np.zeros(7), np.zeros(7), names)
+    bad.points[0].positions[0] = float("nan")
+    pub.publish(bad)
+    wrong = to_joint_trajectory(home + 0.1, np.zeros(7), np.zeros(7), names)
+    wrong.joint_names[6] = "elbow"
+    pub.publish(wrong)
+    n = len(states)
+    t_wall = time.monotonic()
+    _spin_until(ros, lambda: len(states) >= n + 10, 5.0, "10 more states")
+    rate = 10 / (time.monotonic() - t_wall)
+    np.testing.assert_allclose(states[-1][0], home, atol=1e-3)  # held (controller sag ~2e-4): bad ones dropped
+    np.testing.assert_allclose(np.diff([s[2] for s in states[-10:]]), PERIOD, atol=1e-6)
+
+    # one feasible moving command (ddq 10 rad/s^2 for one period on joint 1), unstamped, then silence
+    q, dq, ddq = home.copy(), np.zeros(7), np.zeros(7)
+    ddq[0] = 10.0
+    dq[0] = ddq[0] * PERIOD
+    q[0] += 0.5 * ddq[0] * PERIOD**2
+    pub.publish(to_joint_trajectory(q, dq, ddq, names))
+    n = len(states)
+    _spin_until(ros, lambda: len(states) >= n + 30, 5.0, "30 states after the command")
+    moved = states[-1][0][0] - home[0]
+    # 0.002 rad + 0.2 rad/s for ~0.1 s + braking at 7.5 rad/s^2 (0.0027 rad): ~0.025 rad
+    print(f"joint_states at {rate:.0f} Hz (wall), joint 1 moved {moved:.4f} rad, final |dq| "
+          f"{np.abs(states[-1][1]).max():.1e} rad/s")
+    assert 0.01 < moved < 0.04
+    assert np.abs(states[-1][1]).max() < 1e-2
+    dqs = np.array([s[1][0] for s in states[n:]])
+    assert np.all(np.abs(np.diff(dqs)) / PERIOD < 1.5 * cfg.limits.acceleration[0])
