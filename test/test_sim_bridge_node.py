@@ -144,7 +144,10 @@ def test_lockstep_commands_slip_and_reset(ros: dict[str, Any]) -> None:
         ddq[0] = DELTA * dds
         t_prev = states[-1][2]
         pub.publish(to_joint_trajectory(q, dq, ddq, names, stamp=t_prev + PERIOD))
-        _spin_until(ros, lambda t_prev=t_prev: states[-1][2] > t_prev + 1e-6, 10.0, f"the state after command {k}")
+        def newer(t_prev: float = t_prev) -> bool:
+            return states[-1][2] > t_prev + 1e-6
+
+        _spin_until(ros, newer, 10.0, f"the state after command {k}")
         stamps.append(states[-1][2])
 
     # exactly one period per command
