@@ -86,5 +86,4 @@ def test_cost_agrees_with_simulator_slip() -> None:
         agree += int(predicted == slipped)
         cases.append((k, round(scale, 2), round(viol, 4), round(res.slip * 1e3, 2), predicted == slipped))
     rate = agree / len(cases)
-    print(f"agreement {rate:.2f}: {cases}")
     assert rate >= 0.9, f"agreement {rate:.2f} < 0.90; (case, |ddq|, violation, slip mm, agree): {cases}"

@@ -76,7 +76,7 @@ def iter_episodes(cfg: EvalConfig) -> Iterator[tuple[int, EpisodeResult]]:
     goals = [g.tolist() for g in episode_goals(cfg)]
     jobs = list(enumerate(goals))
     if cfg.workers <= 1:
-        _init_worker(cfg, threads=max(1, min(2, os.cpu_count() or 1)))
+        _init_worker(cfg, threads=1)  # small batches: one thread is fastest (cvmpc bench)
         for job in jobs:
             yield _run_one(job)
         return
