@@ -17,7 +17,7 @@ from cvmpc_ros import __version__
 from cvmpc_ros.errors import CvmpcError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-SUBCOMMANDS = ("sim", "scene", "eval", "bench")
+SUBCOMMANDS = ("sim", "scene", "eval", "collect", "label", "train", "bag", "bench", "bench_realtime")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -31,7 +31,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"cvmpc_ros {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="SUBCOMMAND", required=True)
     for name in SUBCOMMANDS:
-        importlib.import_module(f"cvmpc_ros.cli.{name}").register(sub)
+        try:
+            module = importlib.import_module(f"cvmpc_ros.cli.{name}")
+        except ModuleNotFoundError as exc:  # a subcommand whose module is not written yet
+            if exc.name != f"cvmpc_ros.cli.{name}":
+                raise
+            continue
+        module.register(sub)
     return parser
 
 
