@@ -14,11 +14,12 @@ Invalid input raises :class:`cvmpc_ros.errors.InputError` with a message naming 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import PoseStamped
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -26,16 +27,23 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from cvmpc_ros.errors import InputError
 
 __all__ = [
+    "accel_stamped_to_arrays",
+    "diagnostic_values",
     "duration_to_sec",
     "joint_state_to_arrays",
     "joint_trajectory_to_command",
     "pose_stamped_to_arrays",
+    "rotation_to_quat_wxyz",
     "sec_to_duration",
     "sec_to_time",
     "time_to_sec",
+    "to_accel_stamped",
+    "to_diagnostic_array",
     "to_joint_state",
     "to_joint_trajectory",
     "to_pose_stamped",
+    "to_twist_stamped",
+    "twist_stamped_to_arrays",
 ]
 
 _NS = 1_000_000_000
@@ -211,3 +219,118 @@ def pose_stamped_to_arrays(msg: PoseStamped) -> tuple[np.ndarray, np.ndarray, st
     if norm < 1e-9:
         raise InputError("PoseStamped orientation: zero quaternion")
     return p, qv / norm, msg.header.frame_id, time_to_sec(msg.header.stamp)
+
+
+def rotation_to_quat_wxyz(R: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
+    """(3, 3) rotation matrix -> (4,) unit quaternion w-x-y-z with w >= 0 (Shepperd's method).
+
+    Raises:
+        InputError: not a finite (3, 3) array.
+    """
+    m = np.asarray(R, dtype=np.float64)
+    if m.shape != (3, 3) or not np.all(np.isfinite(m)):
+        raise InputError(f"rotation matrix: expected a finite (3, 3) array, got shape {m.shape}")
+    tr = float(np.trace(m))
+    i = int(np.argmax([tr, m[0, 0], m[1, 1], m[2, 2]]))
+    if i == 0:
+        s = 2.0 * math.sqrt(max(1.0 + tr, 0.0))
+        q = np.array([0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s])
+    else:
+        a = i - 1
+        b, c = (a + 1) % 3, (a + 2) % 3
+        s = 2.0 * math.sqrt(max(1.0 + m[a, a] - m[b, b] - m[c, c], 0.0))
+        q = np.empty(4)
+        q[0] = (m[c, b] - m[b, c]) / s
+        q[1 + a] = 0.25 * s
+        q[1 + b] = (m[a, b] + m[b, a]) / s
+        q[1 + c] = (m[a, c] + m[c, a]) / s
+    q /= np.linalg.norm(q)
+    return -q if q[0] < 0.0 else q
+
+
+# ---------------------------------------------------------------- TwistStamped / AccelStamped
+def to_twist_stamped(linear: Sequence[float] | np.ndarray, angular: Sequence[float] | np.ndarray,
+                     frame_id: str, stamp: float | Time) -> TwistStamped:
+    """(v (3,) [m/s], w (3,) [rad/s], frame, stamp) -> ``geometry_msgs/TwistStamped``."""
+    v = _vec(linear, 3, "twist linear")
+    w = _vec(angular, 3, "twist angular")
+    msg = TwistStamped(header=_header(stamp, frame_id))
+    msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = v.tolist()
+    msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z = w.tolist()
+    return msg
+
+
+def twist_stamped_to_arrays(msg: TwistStamped) -> tuple[np.ndarray, np.ndarray, str, float]:
+    """``geometry_msgs/TwistStamped`` -> (v (3,), w (3,), frame_id, stamp [s])."""
+    lin, ang = msg.twist.linear, msg.twist.angular
+    return (_vec([lin.x, lin.y, lin.z], 3, "TwistStamped linear"),
+            _vec([ang.x, ang.y, ang.z], 3, "TwistStamped angular"),
+            msg.header.frame_id, time_to_sec(msg.header.stamp))
+
+
+def to_accel_stamped(linear: Sequence[float] | np.ndarray, angular: Sequence[float] | np.ndarray,
+                     frame_id: str, stamp: float | Time) -> AccelStamped:
+    """(a (3,) [m/s^2], alpha (3,) [rad/s^2], frame, stamp) -> ``geometry_msgs/AccelStamped``."""
+    a = _vec(linear, 3, "accel linear")
+    al = _vec(angular, 3, "accel angular")
+    msg = AccelStamped(header=_header(stamp, frame_id))
+    msg.accel.linear.x, msg.accel.linear.y, msg.accel.linear.z = a.tolist()
+    msg.accel.angular.x, msg.accel.angular.y, msg.accel.angular.z = al.tolist()
+    return msg
+
+
+def accel_stamped_to_arrays(msg: AccelStamped) -> tuple[np.ndarray, np.ndarray, str, float]:
+    """``geometry_msgs/AccelStamped`` -> (a (3,), alpha (3,), frame_id, stamp [s])."""
+    lin, ang = msg.accel.linear, msg.accel.angular
+    return (_vec([lin.x, lin.y, lin.z], 3, "AccelStamped linear"),
+            _vec([ang.x, ang.y, ang.z], 3, "AccelStamped angular"),
+            msg.header.frame_id, time_to_sec(msg.header.stamp))
+
+
+# ---------------------------------------------------------------- diagnostics
+_LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR,
+           "stale": DiagnosticStatus.STALE}
+
+
+def to_diagnostic_array(name: str, level: str, message: str, values: Mapping[str, object],
+                        stamp: float | Time, hardware_id: str = "") -> DiagnosticArray:
+    """One ``diagnostic_msgs/DiagnosticStatus`` in a ``DiagnosticArray``.
+
+    ``level`` is 'ok', 'warn', 'error' or 'stale'; ``values`` become key/value strings (floats
+    with 6 significant digits, sequences comma-separated).
+    """
+    if level not in _LEVELS:
+        raise InputError(f"diagnostic level must be one of {sorted(_LEVELS)}, got '{level}'")
+
+    def fmt(v: object) -> str:
+        if isinstance(v, bool):
+            return str(v).lower()
+        if isinstance(v, float):
+            return f"{v:.6g}"
+        if isinstance(v, np.ndarray):
+            v = v.tolist()
+        if isinstance(v, list | tuple):
+            return ", ".join(fmt(x) for x in v)
+        return str(v)
+
+    st = DiagnosticStatus(level=_LEVELS[level], name=name, message=message, hardware_id=hardware_id,
+                          values=[KeyValue(key=str(k), value=fmt(v)) for k, v in values.items()])
+    return DiagnosticArray(header=_header(stamp), status=[st])
+
+
+def diagnostic_values(msg: DiagnosticArray | DiagnosticStatus, name: str | None = None) -> dict[str, str]:
+    """The key/value pairs of a status (of the first one named ``name`` in an array; '' if none),
+    plus 'message' and 'level' (0 OK, 1 WARN, 2 ERROR, 3 STALE) when the message does not use
+    those keys."""
+    if isinstance(msg, DiagnosticArray):
+        found = [s for s in msg.status if name is None or s.name == name]
+        if not found:
+            return {}
+        st = found[0]
+    else:
+        st = msg
+    out = {kv.key: kv.value for kv in st.values}
+    out.setdefault("message", st.message)
+    lvl = st.level
+    out.setdefault("level", str(int.from_bytes(lvl, "little") if isinstance(lvl, bytes) else int(lvl)))
+    return out
