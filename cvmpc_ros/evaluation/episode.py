@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -10,17 +12,28 @@ import torch
 from cvmpc_ros.control.controller import WaiterController
 from cvmpc_ros.evaluation.metrics import GOAL_TOLERANCE, REST_TOLERANCE, SLIP_LIMIT, EpisodeResult
 from cvmpc_ros.objects import ObjectSpec
-from cvmpc_ros.robot.kinematics import TrayKinematics, tilt_angle
+from cvmpc_ros.robot.kinematics import TrayKinematics, TrayState, tilt_angle
 
 if TYPE_CHECKING:  # the simulator needs MuJoCo; the controller side never imports it
     from sim_bridge.simulator import Simulator
 
 
+@dataclass(frozen=True)
+class StepRecord:
+    """What one control step did (for recorders): the command sent and the state it led to."""
+
+    index: int
+    command: Any  #: SafeCommand (q, dq, ddq) sent during the step
+    tray_cmd: TrayState  #: tray state of the commanded (q, dq, ddq), world frame
+    result: Any  #: the simulator's StepResult after the step (time, q, dq, slip, poses, ...)
+
+
 def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, goal: np.ndarray,
                 *, start: str = "center", seed: int = 0, time_limit: float = 8.0,
-                settle_steps: int = 5, keep_trace: bool = False) -> EpisodeResult:
+                settle_steps: int = 5, keep_trace: bool = False,
+                on_step: Callable[[StepRecord], None] | None = None) -> EpisodeResult:
     """Run until the goal is reached (at rest, for ``settle_steps`` control steps), the object
-    slips > 2 cm / tips / falls, or ``time_limit`` [s] passes."""
+    slips > 2 cm / tips / falls, or ``time_limit`` [s] passes. ``on_step`` sees every step."""
     kin = TrayKinematics(controller.panda, dtype=torch.float64)
     res = sim.reset(object=obj, start=start, seed=seed)
     controller.reset(res.q)
@@ -34,11 +47,14 @@ def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, g
     failure = "timeout"
     step_ms: list[float] = []
     trace: dict[str, list[float]] = {"t": [], "tilt_deg": [], "speed": [], "slip_mm": [], "dist": []}
-    for _ in range(n_steps):
+    for k in range(n_steps):
         out = controller.step(res.q, res.dq)
         step_ms.append(out.step_ms)
         c = out.command
         res = sim.step((c.q, c.dq, c.ddq))
+        if on_step is not None:
+            tray_cmd = kin(torch.from_numpy(c.q), torch.from_numpy(c.dq), torch.from_numpy(c.ddq))
+            on_step(StepRecord(index=k, command=c, tray_cmd=tray_cmd, result=res))
         st = kin(torch.from_numpy(res.q), torch.from_numpy(res.dq), torch.from_numpy(res.ddq_cmd))
         v = float(torch.linalg.vector_norm(st.v))
         w = float(torch.linalg.vector_norm(st.w))

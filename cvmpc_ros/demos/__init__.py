@@ -1,0 +1,1 @@
+"""Collecting demonstrations: the demonstrator in the lockstep simulator, written as episode bags."""
