@@ -63,9 +63,9 @@ def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, g
         alpha_max, v_max, w_max = max(alpha_max, tilt), max(v_max, v), max(w_max, w)
         slip_max = max(slip_max, res.slip)
         if keep_trace:
-            for k, x in (("t", res.time), ("tilt_deg", tilt), ("speed", v), ("slip_mm", res.slip * 1e3),
-                         ("dist", dist)):
-                trace[k].append(x)
+            for key, x in (("t", res.time), ("tilt_deg", tilt), ("speed", v), ("slip_mm", res.slip * 1e3),
+                           ("dist", dist)):
+                trace[key].append(x)
         if res.fallen or res.tipped or res.slip > SLIP_LIMIT:
             failure = "fallen" if res.fallen else "tipped" if res.tipped else "slip"
             break
