@@ -27,6 +27,7 @@ def _tree(src: str) -> list[tuple[str, list[str]]]:
 CONSOLE_SCRIPTS = [
     "cvmpc = cvmpc_ros.cli.main:main",
     "sim_bridge = sim_bridge.node:main",
+    "controller = cvmpc_ros.nodes.controller_node:main",
     "recorder = cvmpc_ros.nodes.recorder_node:main",
     "replay = cvmpc_ros.nodes.replay_node:main",
     "demonstrator = cvmpc_ros.nodes.demonstrator_node:main",
