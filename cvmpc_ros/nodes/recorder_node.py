@@ -147,6 +147,13 @@ def bag_path(output_dir: Path, prefix: str, counter: int, wall_time: float | Non
     return output_dir / f"{prefix}_{stamp}_{counter:04d}.mcap"
 
 
+def _text(value: Any) -> str:
+    """A parameter value as a metadata string (arrays: comma-separated)."""
+    if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
+        return ",".join(str(v) for v in value)
+    return str(value)
+
+
 class _Sink:
     """A raw-subscription callback that knows its topic and type."""
 
@@ -199,8 +206,8 @@ def _run_node(ros_argv: list[str]) -> int:
             auto_start = bool(self.declare_parameter(
                 "auto_start", False, ParameterDescriptor(description="open an episode at startup")).value)
             for f in METADATA_FIELDS:
-                self.declare_parameter(f"metadata.{f}", "",
-                                       ParameterDescriptor(description=f"episode metadata '{f}'"))
+                self.declare_parameter(f"metadata.{f}", "", ParameterDescriptor(  # any type: seed:=7 is an int
+                    description=f"episode metadata '{f}' (stored as a string)", dynamic_typing=True))
 
             self.writer: BagWriter | None = None
             self.counter = 0
@@ -243,8 +250,8 @@ def _run_node(ros_argv: list[str]) -> int:
             return now.nanoseconds, f"{msg.stamp.sec}.{msg.stamp.nanosec:09d}"
 
         def metadata(self) -> dict[str, str]:
-            meta = {f: str(self.get_parameter(f"metadata.{f}").value) for f in METADATA_FIELDS}
-            meta = {k: v for k, v in meta.items() if v}
+            values = {f: self.get_parameter(f"metadata.{f}").value for f in METADATA_FIELDS}
+            meta = {k: _text(v) for k, v in values.items() if v is not None and _text(v)}
             meta.setdefault("source", "recorder")
             return meta
 
