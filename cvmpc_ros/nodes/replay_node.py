@@ -11,7 +11,7 @@ with ``use_sim_time:=true`` follow the bag's clock. The node exits when the bag 
 
 DDS discovery takes a moment: ``--wait-subscribers S`` waits up to S seconds before playing
 until every publisher has a subscriber (no wait by default), and at the end the node waits up to
-a second for reliable messages to be acknowledged before it exits.
+``--linger`` seconds (0.5) for reliable messages to be acknowledged before it exits.
 
 QoS: reliable, keep-last depth 100 (matches reliable and best-effort subscribers).
 """
@@ -45,13 +45,15 @@ def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
                         help="also publish /clock with each message's log time (for use_sim_time)")
     parser.add_argument("--wait-subscribers", type=float, default=0.0, metavar="S",
                         help="wait up to S seconds until every publisher has a subscriber (default 0)")
+    parser.add_argument("--linger", type=float, default=0.5, metavar="S",
+                        help="at the end, wait up to S seconds for subscribers to acknowledge (default 0.5)")
     parser.add_argument("--salvage", action="store_true",
                         help="play the readable part of a truncated (crashed) bag")
     args = parser.parse_args(remove_ros_args(["replay", *argv])[1:])
     if not args.rate > 0.0:
         parser.error(f"--rate must be > 0, got {args.rate}")
-    if args.wait_subscribers < 0.0:
-        parser.error("--wait-subscribers must be >= 0")
+    if args.wait_subscribers < 0.0 or args.linger < 0.0:
+        parser.error("--wait-subscribers and --linger must be >= 0")
     return args
 
 
@@ -125,8 +127,9 @@ def _run(args: argparse.Namespace, ros_argv: list[str]) -> int:
             n_loops += 1
             if not args.loop:
                 break
+        t_ack = time.monotonic() + args.linger  # give reliable retransmissions a moment
         for p in pubs.values():
-            p.wait_for_all_acked(Duration(seconds=1.0))
+            p.wait_for_all_acked(Duration(nanoseconds=max(0, round((t_ack - time.monotonic()) * 1e9))))
         log.info(f"played {len(messages)} messages{f' x {n_loops}' if n_loops > 1 else ''}")
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

@@ -1,0 +1,171 @@
+"""The replay node over real DDS: a bag written with BagWriter comes back in order, at 1/rate
+of its recorded inter-arrival times; usage errors exit before ROS starts."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+RATE = 2.0
+#: [s] recorded gaps between consecutive messages (irregular on purpose)
+GAPS = [0.05, 0.15, 0.1, 0.3, 0.05, 0.2, 0.1, 0.1, 0.25, 0.05, 0.1, 0.15, 0.2, 0.05, 0.1]
+TOL = 0.03  # [s] per inter-arrival time (two shared cores, DDS and two executors in the loop)
+
+
+def _replay_cmd() -> list[str]:
+    script = Path(sys.executable).parent / "replay"
+    return [str(script)] if script.exists() else [sys.executable, "-m", "cvmpc_ros.nodes.replay_node"]
+
+
+def _write_bag(path: Path) -> list[tuple[str, int, float]]:
+    """Alternating /joint_states and /sim/slip at the GAPS; returns (topic, log_ns, value)."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    from cvmpc_ros.bags.format import TOPICS
+    from cvmpc_ros.bags.writer import BagWriter
+
+    t = 1_000_000_000_000  # [ns] log times far from 0 (they are relative on playback)
+    out = []
+    with BagWriter(path, episode={"source": "test"}) as w:
+        for k, gap in enumerate([0.0, *GAPS]):
+            t += round(gap * 1e9)
+            if k % 2 == 0:
+                topic, msg = "/joint_states", JointState(name=["j"], position=[float(k)])
+            else:
+                topic, msg = "/sim/slip", Float64(data=float(k))
+            w.write(topic, TOPICS[topic], serialize_message(msg), t)
+            out.append((topic, t, float(k)))
+    return out
+
+
+def test_usage_errors_exit_before_ros(tmp_path: Path) -> None:
+    r = subprocess.run([*_replay_cmd(), str(tmp_path / "missing.mcap")], capture_output=True, text=True,
+                       timeout=60, cwd=REPO)
+    assert r.returncode == 2 and "missing.mcap" in r.stderr, r.stderr
+    r = subprocess.run([*_replay_cmd(), "x.mcap", "--rate", "0"], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--rate" in r.stderr
+
+
+@pytest.mark.ros
+def test_replay_keeps_order_and_scaled_timing(tmp_path: Path) -> None:
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    bag = tmp_path / "ep.mcap"
+    sent = _write_bag(bag)
+    dom = 1 + (os.getpid() * 13 + 101) % 230
+    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    ctx = rclpy.Context()
+    proc: subprocess.Popen[str] | None = None
+    try:
+        rclpy.init(context=ctx, domain_id=dom)
+        node = rclpy.create_node("test_replay", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        got: list[tuple[str, float, float]] = []  # (topic, arrival monotonic, value)
+
+        def on(topic: str) -> Any:
+            return lambda m: got.append((topic, time.monotonic(), float(m.position[0] if topic == "/joint_states"
+                                                                        else m.data)))
+
+        node.create_subscription(JointState, "/joint_states", on("/joint_states"), 100)
+        node.create_subscription(Float64, "/sim/slip", on("/sim/slip"), 100)
+        proc = subprocess.Popen([*_replay_cmd(), str(bag), "--rate", str(RATE), "--wait-subscribers", "20"],
+                                cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        t_end = time.monotonic() + 40.0
+        while len(got) < len(sent) and time.monotonic() < t_end:
+            ex.spin_once(timeout_sec=0.002)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if old is None:
+            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        else:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old
+        if proc is not None:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+                try:
+                    proc.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait(timeout=5)
+            if proc.stdout is not None:
+                print("replay output:\n" + proc.stdout.read())
+                proc.stdout.close()
+        rclpy.try_shutdown(context=ctx)
+
+    assert [(t, v) for t, _, v in got] == [(t, v) for t, _, v in sent], "order or content differs"
+    want = np.diff([ns for _, ns, _ in sent]) * 1e-9 / RATE
+    have = np.diff([t for _, t, _ in got])
+    err = have - want
+    total = (got[-1][1] - got[0][1]) - want.sum()
+    print(f"replay --rate {RATE:g}: inter-arrival error max {np.abs(err).max() * 1e3:.1f} ms, "
+          f"mean {err.mean() * 1e3:+.1f} ms; total duration error {total * 1e3:+.1f} ms of {want.sum():.3f} s")
+    assert np.abs(err).max() < TOL, err
+    assert abs(total) < TOL
+
+
+@pytest.mark.ros
+def test_replay_topics_filter_and_loop(tmp_path: Path) -> None:
+    """--topics plays only those; --loop starts over until SIGINT, which exits 0."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64
+
+    bag = tmp_path / "ep.mcap"
+    slips = [v for t, _, v in _write_bag(bag) if t == "/sim/slip"]
+    dom = 1 + (os.getpid() * 13 + 151) % 230
+    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    ctx = rclpy.Context()
+    proc: subprocess.Popen[str] | None = None
+    got_slip: list[float] = []
+    got_js: list[Any] = []
+    try:
+        rclpy.init(context=ctx, domain_id=dom)
+        node = rclpy.create_node("test_replay_loop", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        node.create_subscription(JointState, "/joint_states", got_js.append, 100)
+        node.create_subscription(Float64, "/sim/slip", lambda m: got_slip.append(m.data), 100)
+        proc = subprocess.Popen([*_replay_cmd(), str(bag), "--rate", "10", "--topics", "/sim/slip", "--loop",
+                                 "--wait-subscribers", "20"],
+                                cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        t_end = time.monotonic() + 40.0
+        while len(got_slip) < 2 * len(slips) + 1 and time.monotonic() < t_end:
+            assert proc.poll() is None, "replay --loop exited by itself"
+            ex.spin_once(timeout_sec=0.01)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if old is None:
+            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        else:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old
+        if proc is not None:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=5)
+            if proc.stdout is not None:
+                print("replay output:\n" + proc.stdout.read())
+                proc.stdout.close()
+        rclpy.try_shutdown(context=ctx)
+    assert got_slip[: 2 * len(slips)] == slips + slips
+    assert not got_js
