@@ -23,8 +23,9 @@ Status codes (diagnostics ``message`` and value ``status``), in the spirit of Mo
 * ``halted-stale-state`` — the joint states are stale (older than ``stale_timeout`` by their
   stamps against the node clock, none received for ``receive_timeout`` of steady time — the
   simulation clock stops with a dead bridge —, a configured joint missing, or non-finite values):
-  the target is braked to rest within the acceleration limits from the last commanded target;
-  motion resumes only on fresh states *and* a goal received after the halt;
+  the target is braked to rest within the acceleration limits from the last commanded target
+  (sync mode: stale states are not answered — the simulation only moves on commands); motion
+  resumes only on fresh states *and* a goal received after the halt;
 * ``halted-limit`` — the safety filter had to clamp the command at a joint position limit, or the
   controller produced no usable command: braked to rest, resumes on a new goal;
 * ``rejected-goal`` — the last goal was dropped (non-finite, frame not ``world_frame``, outside the
@@ -295,7 +296,9 @@ class ControlLoop:
                 return None
             ctl.reset(s.q, s.dq)
         if stale:
-            return self._brake(anchor=None)
+            # sync: the simulation moves only on commands, so a stale state is not answered (and a
+            # restarted bridge is never sent the old target)
+            return None if self.cfg.sync else self._brake(anchor=None)
         if self.new_goal is not None and self.enabled:
             self.goal, self.new_goal = self.new_goal, None
             ctl.set_goal(self.goal)
@@ -529,9 +532,13 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             return self.steady.now().nanoseconds * 1e-9
 
         def control(self) -> None:
-            tk = self.loop.tick(self.t_now(), self.t_steady())
-            if tk is not None:
-                self.publish(tk)
+            try:
+                tk = self.loop.tick(self.t_now(), self.t_steady())
+                if tk is not None:
+                    self.publish(tk)
+            except Exception as exc:  # keep the node alive: no command this period (the robot brakes)
+                self.get_logger().error(f"control step failed, nothing published: {exc!r}",
+                                        throttle_duration_sec=1.0)
             self.status_changed()
 
         def publish(self, tk: Tick) -> None:
@@ -548,14 +555,20 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             self.pub_twist.publish(to_twist_stamped(tk.v, tk.w, wf, stamp))
             self.pub_accel.publish(to_accel_stamped(tk.a, tk.alpha, wf, stamp))
 
-        def status_changed(self) -> None:
+        def status_changed(self) -> bool:
+            """Log and publish the diagnostics when the status changed; whether it did."""
             st = self.loop.status
-            if st != self._last_status:
-                self._last_status = st
-                log = self.get_logger()
-                text = f"status {st}: {self.loop.reason if st != REJECTED_GOAL else self.loop.last_rejection}"
-                (log.warning if st in (HALTED_STALE, HALTED_LIMIT, REJECTED_GOAL) else log.info)(text)
-                self.publish_diagnostics()
+            if st == self._last_status:
+                return False
+            self._last_status = st
+            log = self.get_logger()
+            text = f"status {st}: {self.loop.reason if st != REJECTED_GOAL else self.loop.last_rejection}"
+            if st in (HALTED_STALE, HALTED_LIMIT):
+                log.warning(text)
+            elif st != REJECTED_GOAL:  # rejections are logged (throttled) where they happen
+                log.info(text)
+            self.publish_diagnostics()
+            return True
 
         # ------------------------------------------------------------ callbacks
         def on_joint_state(self, msg: JointState) -> None:
@@ -589,7 +602,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 why = self.loop.on_goal(pos, frame)
             if why:
                 self.get_logger().warning(f"goal rejected: {why}", throttle_duration_sec=1.0)
-                self.status_changed()
+                if not self.status_changed():
+                    self.publish_diagnostics()  # every rejection is reported at once
                 return
             self.get_logger().info(f"goal {np.round(pos, 3).tolist()} m accepted")
             if self.loop.cfg.sync and self.loop.latest is not None and self.loop.awaiting_since is None:

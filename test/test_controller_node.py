@@ -1,0 +1,297 @@
+"""The controller node: its ROS-free loop, and over real DDS with sim_bridge in lockstep.
+
+The DDS tests share one module-scoped pair of subprocesses (sim_bridge sync:=true and controller
+sync:=true, mpc-friction, use_sim_time) on a private ROS_DOMAIN_ID with localhost discovery, and
+run in file order: bad goals are rejected, a goal is reached without slip, killing the bridge
+halts the controller with a stale-state status and a restarted bridge plus a new goal resumes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+GOAL = (0.45, 0.25, 0.50)  # [m] world
+GOAL_2 = (0.45, -0.15, 0.45)  # [m] after the restart
+TOL = 0.02  # [m] reached / slip limit
+
+
+def _domain_id() -> int:
+    return 201 + os.getpid() % 31  # 201..231: apart from the sim_bridge tests' 1..200
+
+
+def _exe(name: str, module: str) -> list[str]:
+    script = Path(sys.executable).parent / name
+    return [str(script)] if script.exists() else [sys.executable, "-m", module]
+
+
+def _stop(proc: subprocess.Popen[str], what: str) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
+    if proc.stdout is not None:
+        out = proc.stdout.read()
+        if out:
+            print(f"{what} output:\n{out[-4000:]}")
+        proc.stdout.close()
+
+
+# ---------------------------------------------------------------- without ROS running
+def test_help_exits_zero_and_lists_interfaces() -> None:
+    r = subprocess.run([*_exe("controller", "cvmpc_ros.nodes.controller_node"), "--help"], capture_output=True,
+                       text=True, timeout=60, cwd=REPO)
+    assert r.returncode == 0, r.stderr
+    for word in ("/joint_states", "/goal_pose", "joint_command", "/tray/twist", "/diagnostics", "~/enable",
+                 "stale_timeout", "sync", "controller", "model", "halted-stale-state"):
+        assert word in r.stdout, word
+
+
+@pytest.fixture(scope="module")
+def loop() -> Any:
+    from cvmpc_ros.control.factory import make_controller
+    from cvmpc_ros.nodes.controller_node import ControlLoop, LoopConfig
+
+    return ControlLoop(make_controller("mpc-goal", "cube"), LoopConfig())
+
+
+def test_loop_rejects_goals_brakes_on_stale_states_and_resumes(loop: Any) -> None:
+    """The ROS-free state machine: rejection, moving, stale halt with a smooth stop, resume."""
+    from cvmpc_ros.nodes import controller_node as cn
+
+    panda = loop.ctl.panda
+    q0 = panda.config.home_q("center")
+    a_max = np.asarray(panda.config.limits.acceleration)
+    assert loop.tick(0.0, 0.0) is None and loop.status == cn.IDLE  # no state yet
+    loop.on_joint_state(q0, np.zeros(7), 0.0, 0.0)
+    tk = loop.tick(0.0, 0.0)
+    assert tk is not None and loop.status == cn.IDLE and not tk.stepped
+    np.testing.assert_allclose(tk.q, q0)
+    assert loop.on_goal(np.array([0.5, 0.0, 0.45]), "tray") and loop.status == cn.REJECTED_GOAL
+    assert "frame" in loop.last_rejection
+    assert "outside the workspace" in loop.on_goal(np.array([2.0, 0.0, 0.45]), "world")
+    assert loop.on_goal(np.array([0.5, 0.2, 0.45]), "world") == ""
+    t, q, dq = 0.0, q0.copy(), np.zeros(7)
+    for _ in range(15):  # track the command perfectly
+        t += 0.02
+        loop.on_joint_state(q, dq, t, t)
+        tk = loop.tick(t, t)
+        q, dq = tk.q, tk.dq
+    assert loop.status == cn.MOVING and tk.stepped and np.abs(dq).max() > 0.05
+    # the states stop (stamps age): brake from the last target to rest within the limits
+    dqs, t_last = [dq], t
+    for _ in range(40):
+        t += 0.02
+        tk = loop.tick(t, t)
+        assert tk is not None and tk.stepped == (t - t_last <= 0.05 + 1e-9)
+        dqs.append(tk.dq)
+    assert loop.status == cn.HALTED_STALE and "old by its stamp" in loop.reason
+    assert np.all(np.abs(np.diff(np.array(dqs), axis=0)) / 0.02 <= a_max + 1e-6)
+    np.testing.assert_array_equal(dqs[-1], 0.0)
+    q_stop = tk.q
+    # fresh states alone do not resume; a new goal does
+    loop.on_joint_state(q_stop, np.zeros(7), t, t)
+    tk = loop.tick(t, t)
+    assert loop.status == cn.HALTED_STALE and not tk.stepped and "new goal" in loop.reason
+    # an invalid state (missing joint) is stale at once
+    loop.on_bad_joint_state("JointState: missing joint(s) panda_joint7", t)
+    loop.tick(t, t)
+    assert "missing joint" in loop.reason
+    assert loop.on_goal(np.array([0.45, -0.1, 0.5]), "world") == ""
+    loop.on_joint_state(q_stop, np.zeros(7), t + 0.02, t + 0.02)
+    tk = loop.tick(t + 0.02, t + 0.02)
+    assert loop.status == cn.MOVING and tk.stepped
+    # disabled: brake and stay idle; goals rejected meanwhile
+    loop.set_enabled(False)
+    tk = loop.tick(t + 0.02, t + 0.02)
+    assert loop.status == cn.IDLE and not tk.stepped
+    assert "disabled" in loop.on_goal(np.array([0.45, -0.1, 0.5]), "world")
+    loop.set_enabled(True)
+
+
+# ---------------------------------------------------------------- over DDS
+class Graph:
+    """The bridge and controller subprocesses and a client node in their private domain."""
+
+    def __init__(self, dom: int):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseStamped
+        from rclpy.executors import SingleThreadedExecutor
+        from std_msgs.msg import Float64
+        from trajectory_msgs.msg import JointTrajectory
+
+        from cvmpc_ros.nodes.conversions import diagnostic_values, pose_stamped_to_arrays
+
+        self.env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+                        PYTHONUNBUFFERED="1")
+        self.bridge = self.start_bridge()
+        self.controller = subprocess.Popen(
+            [*_exe("controller", "cvmpc_ros.nodes.controller_node"), "--ros-args", "--params-file",
+             str(REPO / "config" / "controller.yaml"), "-p", "sync:=true", "-p", "use_sim_time:=true"],
+            cwd=REPO, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=dom)
+        self.node = rclpy.create_node("test_controller_node", context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
+        self.ex.add_node(self.node)
+        self.diag: list[dict[str, str]] = []
+        self.tray: list[np.ndarray] = []
+        self.slip: list[float] = []
+        self.cmd_stamps: list[float] = []
+        self.ctl_tray: list[tuple[str, str]] = []  # (topic, frame) of /tray/* messages
+        n = self.node
+        n.create_subscription(DiagnosticArray, "/diagnostics",
+                              lambda m: self.diag.append(diagnostic_values(m)), 50)
+        n.create_subscription(PoseStamped, "/sim/tray_pose",
+                              lambda m: self.tray.append(pose_stamped_to_arrays(m)[0]), 50)
+        n.create_subscription(Float64, "/sim/slip", lambda m: self.slip.append(m.data), 50)
+        n.create_subscription(JointTrajectory, "joint_command",
+                              lambda m: self.cmd_stamps.append(m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec),
+                              50)
+        from geometry_msgs.msg import AccelStamped, TwistStamped
+
+        for topic, typ in (("/tray/pose", PoseStamped), ("/tray/twist", TwistStamped),
+                           ("/tray/accel", AccelStamped)):
+            n.create_subscription(typ, topic, lambda m, t=topic: self.ctl_tray.append((t, m.header.frame_id)), 50)
+        self.pub_goal = n.create_publisher(PoseStamped, "/goal_pose", 10)
+
+    def start_bridge(self) -> subprocess.Popen[str]:
+        return subprocess.Popen(
+            [*_exe("sim_bridge", "sim_bridge.node"), "--ros-args", "--params-file",
+             str(REPO / "config" / "sim_bridge.yaml"), "-p", "sync:=true"],
+            cwd=REPO, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+    def close(self) -> None:
+        import rclpy
+
+        _stop(self.controller, "controller")
+        _stop(self.bridge, "sim_bridge")
+        rclpy.try_shutdown(context=self.ctx)
+
+    def spin_until(self, cond: Callable[[], bool], timeout: float, what: str, bridge: bool = True) -> None:
+        t_end = time.monotonic() + timeout
+        while not cond():
+            assert self.controller.poll() is None, f"controller exited with {self.controller.returncode}"
+            if bridge:
+                assert self.bridge.poll() is None, f"sim_bridge exited with {self.bridge.returncode}"
+            assert time.monotonic() < t_end, f"timed out after {timeout} s waiting for {what}"
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def send_goal(self, p: tuple[float, float, float], frame: str = "world") -> None:
+        from cvmpc_ros.nodes.conversions import to_pose_stamped
+
+        msg = to_pose_stamped([0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0], frame, 0.0)
+        msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(x) for x in p)
+        self.pub_goal.publish(msg)
+
+    def wait_status(self, status: str, timeout: float, bridge: bool = True) -> dict[str, str]:
+        n0 = len(self.diag)
+        self.spin_until(lambda: any(d.get("status") == status for d in self.diag[n0:]), timeout,
+                        f"diagnostics status '{status}' (last: {self.diag[-1] if self.diag else None})", bridge)
+        return next(d for d in self.diag[n0:] if d.get("status") == status)
+
+
+@pytest.fixture(scope="module")
+def graph() -> Iterator[Graph]:
+    old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    g = Graph(_domain_id())
+    try:
+        g.spin_until(lambda: len(g.diag) > 0 and len(g.tray) > 0, 60.0, "the controller's first diagnostics")
+        g.spin_until(lambda: g.pub_goal.get_subscription_count() > 0, 10.0, "the controller's /goal_pose subscription")
+        yield g
+    finally:
+        if old is None:
+            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        else:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old
+        g.close()
+
+
+@pytest.mark.ros
+def test_bad_goals_rejected_and_node_keeps_running(graph: Graph) -> None:
+    g = graph
+    for goal, frame, word in (((math.nan, 0.0, 0.5), "world", "non-finite"),
+                              ((1.5, 0.0, 0.5), "world", "outside the workspace"),
+                              (GOAL, "tray", "frame"),
+                              (GOAL, "", "empty frame")):
+        n0 = len(g.diag)
+        g.send_goal(goal, frame)
+
+        def rejected(w: str = word, n0: int = n0) -> bool:
+            return any(d["status"] == "rejected-goal" and w in d["last_rejection"] for d in g.diag[n0:])
+
+        g.spin_until(rejected, 10.0, f"rejected-goal '{word}' (last: {g.diag[-1]})")
+        assert g.diag[-1]["level"] == "1"
+    n = len(g.diag)
+    g.spin_until(lambda: len(g.diag) >= n + 2, 5.0, "more diagnostics")  # still alive, ~1 Hz
+    assert g.controller.poll() is None
+    assert int(g.diag[-1]["goals_rejected"]) >= 4
+
+
+@pytest.mark.ros
+def test_goal_reached_without_slip(graph: Graph) -> None:
+    g = graph
+    goal = np.array(GOAL)
+    n_tray, n_slip, n_cmd = len(g.tray), len(g.slip), len(g.cmd_stamps)
+    t0 = time.monotonic()
+    g.send_goal(GOAL)
+    g.wait_status("moving", 10.0)
+    g.wait_status("reached", 60.0)
+
+    def close() -> bool:
+        return bool(np.linalg.norm(g.tray[-1] - goal) < TOL)
+
+    g.spin_until(close, 5.0, "the simulated tray at the goal")
+    wall = time.monotonic() - t0
+    stamps = np.array(g.cmd_stamps[n_cmd:])
+    sim_s = stamps[-1] - stamps[0]
+    slip = max(g.slip[n_slip:])
+    dist = float(np.linalg.norm(g.tray[-1] - goal))
+    print(f"reached in {sim_s:.2f} s simulated ({len(stamps)} lockstep commands) / {wall:.1f} s wall; "
+          f"sim tray {dist * 1e3:.1f} mm from the goal, max slip {slip * 1e3:.2f} mm, "
+          f"step median {g.diag[-1]['step_ms_median']} ms")
+    assert len(g.tray) > n_tray
+    assert slip < TOL
+    assert sim_s < 8.0
+    np.testing.assert_allclose(np.diff(stamps), 0.02, atol=1e-6)  # one period per command (sim clock)
+    assert {t for t, _ in g.ctl_tray} == {"/tray/pose", "/tray/twist", "/tray/accel"}
+    assert {f for _, f in g.ctl_tray} == {"world"}
+
+
+@pytest.mark.ros
+def test_killed_bridge_halts_and_restart_resumes(graph: Graph) -> None:
+    g = graph
+    g.bridge.send_signal(signal.SIGKILL)
+    g.bridge.wait(timeout=5)
+    d = g.wait_status("halted-stale-state", 10.0, bridge=False)
+    assert "no joint state" in d["reason"], d
+    assert d["level"] == "2"
+    g.bridge.stdout.close()  # type: ignore[union-attr]
+    g.bridge = g.start_bridge()
+    n_tray = len(g.tray)
+    g.spin_until(lambda: len(g.tray) > n_tray + 1, 60.0, "the restarted bridge's idle beacon")
+    p_start = g.tray[-1].copy()
+    g.spin_until(lambda: "new goal" in g.diag[-1]["reason"], 10.0, "'waiting for a new goal'")
+    assert g.diag[-1]["status"] == "halted-stale-state"
+    n_cmd = len(g.cmd_stamps)
+    g.send_goal(GOAL_2)
+    g.wait_status("moving", 10.0)
+    g.spin_until(lambda: float(np.linalg.norm(g.tray[-1] - p_start)) > 0.05, 30.0, "the tray moving again")
+    assert len(g.cmd_stamps) > n_cmd
+    print(f"resumed: tray moved {np.linalg.norm(g.tray[-1] - p_start) * 1e3:.0f} mm toward {GOAL_2}")
