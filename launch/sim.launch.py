@@ -22,7 +22,8 @@ from launch.substitutions import LaunchConfiguration  # type: ignore[import-not-
 from launch_ros.actions import Node  # type: ignore[import-not-found]
 from launch_ros.parameter_descriptions import ParameterValue  # type: ignore[import-not-found]
 
-from launch import LaunchDescription  # type: ignore[import-not-found]
+# (ruff and mypy take "launch" for the repo's launch/ folder: hence its own block and attr-defined)
+from launch import LaunchDescription  # type: ignore[import-not-found,attr-defined]
 
 PACKAGE = "cvmpc_ros"
 
