@@ -29,3 +29,4 @@ recorder:
       start: ""
       goal: ""
       source: ""                    #   empty: 'recorder'
+      controller: ""                #   the controller that drove the robot, e.g. mpc-friction

@@ -7,6 +7,7 @@ and reads the bags back with rosbags (an independent MCAP reader) and with our r
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import os
 import re
@@ -152,7 +153,10 @@ def _setup(g: Graph) -> dict[str, Any]:
     for c in ("start", "stop", "mark"):
         g.spin_until(h[c].service_is_ready, 30.0, f"the recorder's {c} service")
     for p in ("js", "slip", "goal"):
-        g.spin_until(lambda p=p: h[p].get_subscription_count() > 0, 10.0, f"the recorder's subscription ({p})")
+        def matched(p: str = p) -> bool:
+            return bool(h[p].get_subscription_count() > 0)
+
+        g.spin_until(matched, 10.0, f"the recorder's subscription ({p})")
     return h
 
 
@@ -281,3 +285,119 @@ def test_kill_9_loses_at_most_the_flush_period(recorder: Graph, tmp_path: Path) 
     with AnyReader([dst]) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts["/joint_states"] == len(js) and counts[EVENT_TOPIC] == 1  # the start event
+
+
+# ---------------------------------------------------------------- demonstrator
+def test_episode_monitor_outcomes() -> None:
+    import numpy as np
+
+    from cvmpc_ros.nodes.demonstrator_node import REACHED, SLIP, TIMEOUT, EpisodeMonitor
+
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    goal = np.array([0.5, 0.0, 0.4])
+    m = EpisodeMonitor(goal, time_limit=2.0, settle_steps=5)
+    for k in range(4):  # moving fast near the goal: not at rest
+        m.on_tray(10.0 + PERIOD * k, goal + np.array([0.01 * (k % 2), 0, 0]), q)
+    assert not m.outcome
+    for k in range(4, 10):
+        m.on_tray(10.0 + PERIOD * k, goal + np.array([0.005, 0, 0]), q)
+        m.on_tray(10.0 + PERIOD * k, goal + np.array([0.005, 0, 0]), q)  # republished stamps count once
+    assert m.outcome == REACHED and m.time_s == pytest.approx(PERIOD * 5)  # at rest from k = 5
+    m = EpisodeMonitor(goal, time_limit=1.0)
+    m.on_slip(0.05)  # a stale reading from before the reset is ignored
+    m.on_slip(0.0)
+    m.on_slip(0.021)
+    assert m.outcome == SLIP and m.slip_max == 0.021
+    m = EpisodeMonitor(goal, time_limit=1.0)
+    for k in range(60):
+        m.on_tray(PERIOD * k, goal + np.array([0.1, 0, 0]), q)
+    assert m.outcome == TIMEOUT and m.elapsed == pytest.approx(1.0, abs=PERIOD)
+
+
+@pytest.mark.ros
+def test_demonstrator_sequences_episodes(recorder: Graph, tmp_path: Path) -> None:
+    """The demonstrator against the recorder and a fake bridge (which drives the tray to the goal
+    itself in episode 1 and lets the object slip in episode 2): two bags with their goals,
+    metadata and events, one line per episode, exit 0."""
+    import numpy as np
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import Float64
+    from std_srvs.srv import Trigger
+
+    from cvmpc_ros.bags.reader import read_bag
+    from cvmpc_ros.evaluation.runner import EvalConfig, episode_goals
+
+    g = recorder
+    n = g.node
+    st: dict[str, Any] = {"ep": 0, "t": 50.0, "p": np.array([0.45, 0.0, 0.45]), "slip": 0.0, "goal": None}
+    pub_tray = n.create_publisher(PoseStamped, "/sim/tray_pose", 10)
+    pub_slip = n.create_publisher(Float64, "/sim/slip", 10)
+
+    def publish() -> None:
+        m = PoseStamped()
+        m.header.frame_id = "world"
+        m.header.stamp.sec, m.header.stamp.nanosec = divmod(round(st["t"] * 1e9), 1_000_000_000)
+        m.pose.position.x, m.pose.position.y, m.pose.position.z = (float(x) for x in st["p"])
+        m.pose.orientation.w = 1.0
+        pub_tray.publish(m)
+        pub_slip.publish(Float64(data=st["slip"]))
+
+    def on_reset(req: Any, res: Any) -> Any:
+        st.update(ep=st["ep"] + 1, p=np.array([0.45, 0.0, 0.45]), slip=0.0, goal=None)
+        publish()
+        res.success, res.message = True, "reset"
+        return res
+
+    def on_goal(m: PoseStamped) -> None:
+        st["goal"] = np.array([m.pose.position.x, m.pose.position.y, m.pose.position.z])
+
+    def tick() -> None:
+        st["t"] += PERIOD
+        if st["goal"] is not None:
+            if st["ep"] == 1:
+                st["p"] = st["p"] + 0.2 * (st["goal"] - st["p"])
+            else:
+                st["slip"] += 0.002
+        publish()
+
+    n.create_service(Trigger, "/sim_bridge/reset", on_reset)
+    n.create_subscription(PoseStamped, "/goal_pose", on_goal, 10)
+    n.create_timer(PERIOD, tick)
+    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", ""), PYTHONUNBUFFERED="1")
+    env["ROS_DOMAIN_ID"] = str(g.node.context.get_domain_id())
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    demo = subprocess.Popen([*_node_cmd("demonstrator"), "--ros-args", "-p", "episodes:=2", "-p", "seed:=3",
+                             "-p", "time_limit:=3.0", "-p", "controller_enable:=''", "-p", "service_timeout:=30.0"],
+                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        g.spin_until(lambda: demo.poll() is not None, 50.0, "the demonstrator to finish")
+    finally:
+        if demo.poll() is None:
+            demo.send_signal(signal.SIGINT)
+            try:
+                demo.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                demo.kill()
+                demo.wait(timeout=5)
+        assert demo.stdout is not None
+        out = demo.stdout.read()
+        demo.stdout.close()
+        print("demonstrator output:\n" + out)
+    assert demo.returncode == 0, out
+    assert re.search(r"episode 1/2: reached after \d", out) and re.search(r"episode 2/2: slip .*slip marked", out)
+
+    goals = episode_goals(EvalConfig(controller="mpc-friction", object="cube", episodes=2, seed=3))
+    bags = sorted((tmp_path / "bags").glob("episode_*.mcap"))
+    assert [b.name[-9:] for b in bags] == ["0000.mcap", "0001.mcap"]
+    for i, (bag, goal) in enumerate(zip(bags, goals, strict=True)):
+        c = read_bag(bag)
+        assert c.complete
+        meta = c.metadata["cvmpc_episode"]
+        assert meta["source"] == "sim" and meta["seed"] == "3" and meta["controller"] == "mpc-friction", meta
+        np.testing.assert_allclose(ast.literal_eval(meta["goal"]), goal)
+        gp = [m.decode().pose.position for m in c.topic("/goal_pose")]
+        assert len(gp) == 1
+        np.testing.assert_allclose([gp[0].x, gp[0].y, gp[0].z], goal)
+        kinds = [m.decode().frame_id for m in c.topic(EVENT_TOPIC)]
+        assert kinds == ([EVENT_START, EVENT_STOP] if i == 0 else [EVENT_START, EVENT_SLIP, EVENT_STOP]), kinds
+        assert len(c.topic("/sim/tray_pose")) > 5

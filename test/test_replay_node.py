@@ -144,7 +144,10 @@ def test_replay_topics_filter_and_loop(tmp_path: Path) -> None:
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         node.create_subscription(JointState, "/joint_states", got_js.append, 100)
-        node.create_subscription(Float64, "/sim/slip", lambda m: got_slip.append(m.data), 100)
+        def on_slip(m: Float64) -> None:
+            got_slip.append(m.data)
+
+        node.create_subscription(Float64, "/sim/slip", on_slip, 100)
         proc = subprocess.Popen([*_replay_cmd(), str(bag), "--rate", "10", "--topics", "/sim/slip", "--loop",
                                  "--wait-subscribers", "20"],
                                 cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)

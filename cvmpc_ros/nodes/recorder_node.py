@@ -29,9 +29,9 @@ with the local wall-clock time of the episode start and NNNN the episode counter
 recorder run (0000, 0001, ...; skipped forward if such a file exists: bags are never
 overwritten). A relative ``output_dir`` is relative to the recorder's working directory. Each
 bag's ``cvmpc_episode`` metadata record holds the non-empty ``metadata.*`` parameters read when
-the episode starts (``object``, ``seed``, ``start``, ``goal``, ``source``; a sequencing node such
-as ``demonstrator`` sets them through the parameter services before each episode), ``source``
-defaulting to 'recorder'.
+the episode starts (``object``, ``seed``, ``start``, ``goal``, ``source``, ``controller``; a
+sequencing node such as ``demonstrator`` sets them through the parameter services before each
+episode), ``source`` defaulting to 'recorder'.
 
 Crash safety: the bag is written by :class:`cvmpc_ros.bags.writer.BagWriter`, whose chunks are
 closed and fsync'ed every ``flush_period`` of wall time; a steady-clock timer also flushes
@@ -57,7 +57,7 @@ from typing import Any
 from cvmpc_ros.bags.format import EVENT_SLIP, EVENT_START, EVENT_STOP, EVENT_TOPIC, TOPICS
 
 #: The episode metadata fields the recorder takes from its ``metadata.<field>`` parameters.
-METADATA_FIELDS = ("object", "seed", "start", "goal", "source")
+METADATA_FIELDS = ("object", "seed", "start", "goal", "source", "controller")
 
 HELP = f"""\
 Records one ROS 2 MCAP bag per episode (node name 'recorder').
@@ -80,7 +80,7 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/recorder.yaml):
   prefix               file name prefix (default 'episode')
   flush_period         [s] wall time between chunk flushes: the most a crash loses (default 0.5)
   auto_start           open the first episode at startup (default false)
-  metadata.object, metadata.seed, metadata.start, metadata.goal, metadata.source
+  metadata.object, metadata.seed, metadata.start, metadata.goal, metadata.source, metadata.controller
                        strings for the bag's cvmpc_episode metadata, read at each episode start
 """
 
