@@ -21,6 +21,8 @@ controller:
     receive_timeout: 0.25           # [s] steady (wall) time without a joint state (sync: without an
                                     #   answer to a command) that also counts as stale -- the
                                     #   simulation clock stops with a dead bridge
+    brake_acceleration_scale: 0.25  # fraction of the joint acceleration limits for the stop of a halt
+                                    #   (stale states, limit, disable); all joints together
     world_frame: world              # goals on /goal_pose must be in this frame
     device: cpu                     # torch device of the MPC
     torch_threads: 1                # torch intra-op threads (small tensors: 1 is fastest)

@@ -295,3 +295,15 @@ def test_killed_bridge_halts_and_restart_resumes(graph: Graph) -> None:
     g.spin_until(lambda: float(np.linalg.norm(g.tray[-1] - p_start)) > 0.05, 30.0, "the tray moving again")
     assert len(g.cmd_stamps) > n_cmd
     print(f"resumed: tray moved {np.linalg.norm(g.tray[-1] - p_start) * 1e3:.0f} mm toward {GOAL_2}")
+
+
+def test_bench_realtime_period_stats() -> None:
+    from cvmpc_ros.cli.bench_realtime import period_stats
+    from cvmpc_ros.errors import InputError
+
+    t = np.cumsum(np.r_[0.0, np.full(98, 0.02), 0.05])  # 98 periods of 20 ms, one of 50 ms
+    s = period_stats(t)
+    assert s["n_periods"] == 99 and abs(s["median_ms"] - 20.0) < 1e-9 and abs(s["max_ms"] - 50.0) < 1e-9
+    assert abs(s["share_over_limit"] - 1 / 99) < 1e-12 and s["p95_ms"] < 22.0
+    with pytest.raises(InputError):
+        period_stats(np.array([1.0]))

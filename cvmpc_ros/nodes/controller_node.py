@@ -23,7 +23,9 @@ Status codes (diagnostics ``message`` and value ``status``), in the spirit of Mo
 * ``halted-stale-state`` — the joint states are stale (older than ``stale_timeout`` by their
   stamps against the node clock, none received for ``receive_timeout`` of steady time — the
   simulation clock stops with a dead bridge —, a configured joint missing, or non-finite values):
-  the target is braked to rest within the acceleration limits from the last commanded target
+  the target is braked to rest from the last commanded target, all joints together (the
+  joint-space direction is kept) at ``brake_acceleration_scale`` of the acceleration limits, through
+  the safety filter
   (sync mode: stale states are not answered — the simulation only moves on commands); motion
   resumes only on fresh states *and* a goal received after the halt;
 * ``halted-limit`` — the safety filter had to clamp the command at a joint position limit, or the
@@ -53,7 +55,7 @@ A named waiter controller as a ROS 2 node (node name 'controller').
 
 Subscribes:
   /joint_states      sensor_msgs/JointState     measured q, dq of panda_joint1..7 (best-effort,
-                                                sensor-data QoS; reliable in sync mode)
+                                                sensor-data QoS, depth 1; reliable in sync mode)
   /goal_pose         geometry_msgs/PoseStamped  tray goal position, frame 'world' (world_frame)
 Publishes:
   joint_command      trajectory_msgs/JointTrajectory  one point (q, dq, ddq) at 'rate' Hz,
@@ -76,6 +78,7 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/controller.yaml):
   sync               step once per joint state with a new stamp instead of a timer (default false)
   stale_timeout      [s] joint states older than this (stamp vs node clock) are stale (default 0.05)
   receive_timeout    [s] steady time without a joint state after which they are stale (default 0.25)
+  brake_acceleration_scale  fraction of the acceleration limits for a halt's stop (default 0.25)
   world_frame        frame goals must be in (default 'world')
   device             torch device (default 'cpu')
   torch_threads      torch intra-op threads (default 1)
@@ -99,6 +102,7 @@ class LoopConfig:
     world_frame: str = "world"
     goal_tolerance: float = 0.02  #: [m] reached: commanded tray within this of the goal
     rest_tolerance: float = 0.02  #: [-] reached: ||[v; w]|| of the commanded tray below this
+    brake_acceleration_scale: float = 0.25  #: [-] of the joint acceleration limits when braking
 
 
 @dataclass
@@ -334,10 +338,23 @@ class ControlLoop:
             self._set_motion(MOVING, "driving to the goal")
         return tk
 
+    def brake_acceleration(self, dq: np.ndarray) -> np.ndarray:
+        """(nq,) [rad/s^2] synchronised braking: every joint decelerates along the current joint-space
+        direction so that the one needing longest stops at ``brake_acceleration_scale`` of its
+        acceleration limit (at full scale and for one period this is ``SafetyFilter.brake``).
+
+        A full-limit stop would decelerate the tray far beyond mu g: the object would slip.
+        """
+        safety = self.ctl.safety
+        a = self.cfg.brake_acceleration_scale * safety.a_max
+        t_stop = float(np.max(np.abs(dq) / a))
+        dt = safety.cfg.dt
+        return -dq / max(t_stop, dt)
+
     def _brake(self, anchor: _State | None) -> Tick:
-        """Brake the target to rest within the acceleration limits (SafetyFilter.brake, integrated
-        by the safety filter itself); re-anchor to the measured state ``anchor`` first if the
-        target has drifted from it (e.g. a restarted robot)."""
+        """Brake the target to rest (:meth:`brake_acceleration`, integrated by the safety filter, which
+        also keeps the jerk, velocity and position limits); re-anchor to the measured state
+        ``anchor`` first if the target has drifted from it (e.g. a restarted robot)."""
         ctl = self.ctl
         q_t, dq_t = ctl.q_target, ctl.dq_target
         assert q_t is not None and dq_t is not None
@@ -347,9 +364,9 @@ class ControlLoop:
             cmd_q, cmd_dq, cmd_ddq = q_t.copy(), np.zeros_like(q_t), np.zeros_like(q_t)
             ctl.safety.reset()
         else:
-            cmd = ctl.safety(q_t, dq_t, ctl.safety.brake(dq_t))
+            cmd = ctl.safety(q_t, dq_t, self.brake_acceleration(dq_t))
             cmd_q, cmd_dq, cmd_ddq = cmd.q, cmd.dq, cmd.ddq
-            # the safety filter's velocity bound can leave a tiny residual: snap it to rest
+            # floating point can leave a tiny residual: snap it to rest
             if np.max(np.abs(cmd_dq)) < 1e-9:
                 cmd_dq = np.zeros_like(cmd_dq)
         ctl.q_target, ctl.dq_target = cmd_q, cmd_dq
@@ -481,6 +498,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             sync = bool(p("sync", False, "step once per joint state with a new stamp (lockstep)"))
             stale = float(p("stale_timeout", 0.05, "[s] joint-state stamp age beyond which it is stale", 0.0))
             recv = float(p("receive_timeout", 0.25, "[s] steady time without a joint state: stale", 0.0))
+            brake = float(p("brake_acceleration_scale", 0.25, "fraction of the acceleration limits to stop", 1e-3))
             self.world_frame = str(p("world_frame", "world", "frame goals must be in"))
             device = str(p("device", "cpu", "torch device"))
             threads_desc = ParameterDescriptor(description="torch intra-op threads")
@@ -499,7 +517,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             _warm_up(self.ctl)
             self.names = list(self.ctl.panda.config.joint_names)
             self.loop = ControlLoop(self.ctl, LoopConfig(stale_timeout=stale, receive_timeout=recv, sync=sync,
-                                                         world_frame=self.world_frame))
+                                                         world_frame=self.world_frame,
+                                                         brake_acceleration_scale=min(brake, 1.0)))
             self.steady = Clock(clock_type=ClockType.STEADY_TIME)
 
             self.pub_cmd = self.create_publisher(JointTrajectory, "joint_command", reliable)
@@ -507,9 +526,13 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             self.pub_twist = self.create_publisher(TwistStamped, "/tray/twist", reliable)
             self.pub_accel = self.create_publisher(AccelStamped, "/tray/accel", reliable)
             self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", reliable)
-            # Sensor-data QoS (best effort) matches reliable and best-effort drivers alike; lockstep
-            # needs every state (a lost one would stall the simulation), so sync subscribes reliably.
-            js_qos = reliable if sync else qos_profile_sensor_data
+            # Sensor-data QoS (best effort) matches reliable and best-effort drivers alike, with depth 1:
+            # only the newest state matters, and a deeper queue would hand a step that ran long a
+            # backlog of old states (stale by their stamps). Lockstep needs every state (a lost one
+            # would stall the simulation), so sync subscribes reliably.
+            js_qos = reliable if sync else QoSProfile(
+                depth=1, reliability=qos_profile_sensor_data.reliability,
+                durability=qos_profile_sensor_data.durability, history=qos_profile_sensor_data.history)
             self.create_subscription(JointState, "/joint_states", self.on_joint_state, js_qos)
             self.create_subscription(PoseStamped, "/goal_pose", self.on_goal, reliable)
             self.create_service(SetBool, "~/enable", self.on_enable)

@@ -1,0 +1,235 @@
+"""``cvmpc bench-realtime``: does the real-time loop hold 50 Hz with the simulator beside it?
+
+Starts ``sim_bridge`` (real-time mode) and ``controller`` as subprocesses on a private ROS domain
+(localhost discovery), sends a far goal every few seconds, and records in this process the arrival
+time of every ``joint_command``. Prints the median / p95 / max command period and the share of
+periods over 22 ms (the target: p95 <= 22 ms over 60 s), with the controller's own step times
+from ``/diagnostics`` and the CPU time each process used.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cvmpc_ros.errors import CvmpcError, InputError
+
+PERIOD_LIMIT_MS = 22.0  #: [ms] a command period above this is late
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "bench-realtime",
+        help="real-time 50 Hz loop of sim_bridge + controller over DDS: command period statistics",
+        description=(
+            "Run sim_bridge (real time) and the controller node as subprocesses on a private ROS "
+            "domain, send a far goal every --goal-every seconds for --seconds, and report the "
+            "median / p95 / max period between joint_command arrivals in this process and the "
+            f"share of periods above {PERIOD_LIMIT_MS:g} ms (target: p95 <= {PERIOD_LIMIT_MS:g} ms)."
+        ),
+    )
+    p.add_argument("--seconds", type=float, default=60.0, help="measured duration [s] (default 60)")
+    p.add_argument("--goal-every", type=float, default=4.0, help="a new far goal every this many seconds")
+    p.add_argument("--controller", default="mpc-friction", help="controller name (default mpc-friction)")
+    p.add_argument("--object", default="cube", help="object name (default cube)")
+    p.add_argument("--torch-threads", type=int, default=1, help="the controller's torch threads")
+    p.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: from the process id)")
+    p.add_argument("--seed", type=int, default=0, help="goal sequence seed")
+    p.add_argument("--startup-timeout", type=float, default=90.0, help="[s] wait for the first command")
+    p.add_argument("--json", type=Path, default=None, help="write the figures here")
+    p.set_defaults(func=run)
+
+
+def _exe(name: str, module: str) -> list[str]:
+    script = Path(sys.executable).parent / name
+    return [str(script)] if script.exists() else [sys.executable, "-m", module]
+
+
+def _cpu_seconds(pid: int) -> float:
+    """utime + stime of a live process [s] (Linux /proc), NaN if unavailable."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
+def _stop(proc: subprocess.Popen[bytes]) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
+def period_stats(arrivals: np.ndarray, limit_ms: float = PERIOD_LIMIT_MS) -> dict[str, float]:
+    """Statistics of the periods [ms] between consecutive arrival times [s]."""
+    per = np.diff(np.asarray(arrivals, dtype=np.float64)) * 1e3
+    if per.size == 0:
+        raise InputError("fewer than two joint_command messages arrived: nothing to measure")
+    return {
+        "n_periods": int(per.size),
+        "median_ms": float(np.median(per)),
+        "p95_ms": float(np.percentile(per, 95)),
+        "p99_ms": float(np.percentile(per, 99)),
+        "max_ms": float(per.max()),
+        "mean_rate_hz": float(1e3 / per.mean()),
+        "share_over_limit": float(np.mean(per > limit_ms)),
+        "limit_ms": limit_ms,
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Float64
+    from trajectory_msgs.msg import JointTrajectory
+
+    from cvmpc_ros.control.workspace import load_workspace
+    from cvmpc_ros.nodes.conversions import diagnostic_values, to_pose_stamped
+    from cvmpc_ros.paths import config_dir
+
+    if args.seconds <= 0 or args.goal_every <= 0:
+        raise InputError("--seconds and --goal-every must be > 0")
+    dom = args.domain if args.domain is not None else 150 + os.getpid() % 50
+    if not 0 <= dom <= 232:
+        raise InputError(f"--domain must be in 0..232, got {dom}")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    cfg = config_dir()
+    log_dir = Path(os.environ.get("TMPDIR", "/tmp"))
+    logs = {name: (log_dir / f"cvmpc_bench_realtime_{os.getpid()}_{name}.log") for name in ("sim_bridge", "controller")}
+    files = {name: open(path, "wb") for name, path in logs.items()}
+    procs: dict[str, subprocess.Popen[bytes]] = {}
+    old_range = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    ctx = rclpy.Context()
+    load_before = os.getloadavg()
+    try:
+        procs["sim_bridge"] = subprocess.Popen(
+            [*_exe("sim_bridge", "sim_bridge.node"), "--ros-args", "--params-file", str(cfg / "sim_bridge.yaml"),
+             "-p", "sync:=false", "-p", f"object:={args.object}"],
+            env=env, stdout=files["sim_bridge"], stderr=subprocess.STDOUT)
+        procs["controller"] = subprocess.Popen(
+            [*_exe("controller", "cvmpc_ros.nodes.controller_node"), "--ros-args", "--params-file",
+             str(cfg / "controller.yaml"), "-p", "sync:=false", "-p", "use_sim_time:=true",
+             "-p", f"controller:={args.controller}", "-p", f"object:={args.object}",
+             "-p", f"torch_threads:={args.torch_threads}"],
+            env=env, stdout=files["controller"], stderr=subprocess.STDOUT)
+
+        rclpy.init(context=ctx, domain_id=dom)
+        node = rclpy.create_node("bench_realtime", context=ctx)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        arrivals: list[float] = []
+        diags: list[dict[str, str]] = []
+        slips: list[float] = []
+        reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+        node.create_subscription(JointTrajectory, "joint_command", lambda _m: arrivals.append(time.perf_counter()),
+                                 reliable)
+        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.append(diagnostic_values(m)),
+                                 reliable)
+        node.create_subscription(Float64, "/sim/slip", lambda m: slips.append(float(m.data)),  # type: ignore[attr-defined]
+                                 reliable)
+        pub_goal = node.create_publisher(PoseStamped, "/goal_pose", 10)
+
+        def alive() -> None:
+            for name, p in procs.items():
+                if p.poll() is not None:
+                    raise CvmpcError(f"{name} exited with {p.returncode} (log: {logs[name]})")
+
+        # wait until the controller commands (it holds the start at 50 Hz before any goal)
+        t_end = time.monotonic() + args.startup_timeout
+        while len(arrivals) < 25 or pub_goal.get_subscription_count() == 0:
+            alive()
+            if time.monotonic() > t_end:
+                raise CvmpcError(f"no joint_command stream within {args.startup_timeout:g} s "
+                                 f"(logs: {logs['controller']}, {logs['sim_bridge']})")
+            ex.spin_once(timeout_sec=0.01)
+
+        ws = load_workspace()
+        rng = np.random.default_rng(args.seed)
+        prev = np.array([0.5, 0.0, 0.45])  # [m] the tray at the 'center' start
+        goals: list[list[float]] = []
+        cpu0 = {n: _cpu_seconds(p.pid) for n, p in procs.items()}
+        t0 = time.perf_counter()
+        i0 = len(arrivals)
+        n_diag0 = len(diags)
+        next_goal = t0
+        print(f"bench-realtime: {args.controller} / {args.object}, domain {dom}, measuring {args.seconds:g} s "
+              f"(a far goal every {args.goal_every:g} s) ...", flush=True)
+        while (now := time.perf_counter()) - t0 < args.seconds:
+            if now >= next_goal:
+                g = ws.sample(rng, prev)
+                prev = g
+                goals.append([round(float(x), 4) for x in g])
+                pub_goal.publish(to_pose_stamped(g, [1.0, 0.0, 0.0, 0.0], "world", 0.0))
+                next_goal += args.goal_every
+            alive()
+            ex.spin_once(timeout_sec=0.005)
+        wall = time.perf_counter() - t0
+        cpu = {n: (_cpu_seconds(p.pid) - cpu0[n]) / wall for n, p in procs.items()}
+        arr = np.array(arrivals[i0:])
+        stats = period_stats(arr)
+        d_run = diags[n_diag0:]
+        last = d_run[-1] if d_run else {}
+        statuses = [d.get("status", "") for d in d_run]
+        result: dict[str, Any] = {
+            "controller": args.controller,
+            "object": args.object,
+            "seconds": wall,
+            "goal_every_s": args.goal_every,
+            "goals": goals,
+            "periods": stats,
+            "controller_step_ms_median": float(last.get("step_ms_median", "nan")),
+            "controller_step_ms_p95": float(last.get("step_ms_p95", "nan")),
+            "controller_loop_rate_hz": float(last.get("loop_rate_hz", "nan")),
+            "statuses_seen": sorted(set(statuses)),
+            "stale_halts": int(last.get("stale_halts", "0")),
+            "max_slip_mm": float(max(slips) * 1e3) if slips else float("nan"),
+            "cpu_share": cpu,
+            "cpu_count": os.cpu_count(),
+            "loadavg_before": list(load_before),
+            "loadavg_after": list(os.getloadavg()),
+            "torch_threads": args.torch_threads,
+        }
+        ok = stats["p95_ms"] <= PERIOD_LIMIT_MS
+        print(f"joint_command periods over {wall:.1f} s ({stats['n_periods']} periods, "
+              f"{stats['mean_rate_hz']:.2f} Hz mean):")
+        print(f"  median {stats['median_ms']:.2f} ms   p95 {stats['p95_ms']:.2f} ms   p99 {stats['p99_ms']:.2f} ms   "
+              f"max {stats['max_ms']:.2f} ms   > {PERIOD_LIMIT_MS:g} ms: {stats['share_over_limit'] * 100:.2f} %   "
+              f"[{'OK' if ok else 'MISSED'}: target p95 <= {PERIOD_LIMIT_MS:g} ms]")
+        print(f"  controller step (diagnostics): median {result['controller_step_ms_median']:.2f} ms, "
+              f"p95 {result['controller_step_ms_p95']:.2f} ms; statuses {', '.join(result['statuses_seen'])}; "
+              f"stale halts {result['stale_halts']}; max slip {result['max_slip_mm']:.2f} mm")
+        print(f"  CPU: sim_bridge {cpu['sim_bridge'] * 100:.0f} %, controller {cpu['controller'] * 100:.0f} % of one "
+              f"core; {os.cpu_count()} cores, load average {load_before[0]:.2f} before, "
+              f"{result['loadavg_after'][0]:.2f} after")
+        if args.json is not None:
+            args.json.parent.mkdir(parents=True, exist_ok=True)
+            args.json.write_text(json.dumps(result, indent=2) + "\n")
+            print(f"wrote {args.json}")
+        return 0
+    finally:
+        for p in procs.values():
+            _stop(p)
+        for f in files.values():
+            f.close()
+        rclpy.try_shutdown(context=ctx)
+        if old_range is None:
+            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+        else:
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old_range
