@@ -56,7 +56,8 @@ A named waiter controller as a ROS 2 node (node name 'controller').
 Subscribes:
   /joint_states      sensor_msgs/JointState     measured q, dq of panda_joint1..7 (best-effort,
                                                 sensor-data QoS, depth 1; reliable in sync mode)
-  /goal_pose         geometry_msgs/PoseStamped  tray goal position, frame 'world' (world_frame)
+  /goal_pose         geometry_msgs/PoseStamped  tray goal position, frame 'world' (world_frame);
+                                                the orientation is not used (the tray is kept level)
 Publishes:
   joint_command      trajectory_msgs/JointTrajectory  one point (q, dq, ddq) at 'rate' Hz,
                                                 time_from_start 1/rate, stamped with the node clock
