@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import signal
 import subprocess
@@ -197,6 +198,7 @@ def run(args: argparse.Namespace) -> int:
             "controller_step_ms_median": float(last.get("step_ms_median", "nan")),
             "controller_step_ms_p95": float(last.get("step_ms_p95", "nan")),
             "controller_loop_rate_hz": float(last.get("loop_rate_hz", "nan")),
+            "joint_state_age_ms_max": max((float(d.get("state_age_ms_max", "nan")) for d in d_run), default=math.nan),
             "statuses_seen": sorted(set(statuses)),
             "stale_halts": int(last.get("stale_halts", "0")),
             "max_slip_mm": float(max(slips) * 1e3) if slips else float("nan"),
@@ -214,7 +216,7 @@ def run(args: argparse.Namespace) -> int:
               f"[{'OK' if ok else 'MISSED'}: target p95 <= {PERIOD_LIMIT_MS:g} ms]")
         print(f"  controller step (diagnostics): median {result['controller_step_ms_median']:.2f} ms, "
               f"p95 {result['controller_step_ms_p95']:.2f} ms; statuses {', '.join(result['statuses_seen'])}; "
-              f"stale halts {result['stale_halts']}; max slip {result['max_slip_mm']:.2f} mm")
+              f"stale halts {result['stale_halts']} (max joint-state age {result['joint_state_age_ms_max']:.0f} ms); max slip {result['max_slip_mm']:.2f} mm")
         print(f"  CPU: sim_bridge {cpu['sim_bridge'] * 100:.0f} %, controller {cpu['controller'] * 100:.0f} % of one "
               f"core; {os.cpu_count()} cores, load average {load_before[0]:.2f} before, "
               f"{result['loadavg_after'][0]:.2f} after")

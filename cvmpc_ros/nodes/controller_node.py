@@ -95,6 +95,11 @@ HALTED_LIMIT = "halted-limit"
 REJECTED_GOAL = "rejected-goal"
 STATUSES = (IDLE, MOVING, REACHED, HALTED_STALE, HALTED_LIMIT, REJECTED_GOAL)
 
+#: [s] a joint state stamped further ahead of the node clock than this is stale (a clock mismatch,
+#: e.g. wall-clock stamps against use_sim_time); less is scheduling jitter between /clock and the state
+FUTURE_TOLERANCE = 1.0
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     stale_timeout: float = 0.05  #: [s] stamp age (against the node clock) beyond which a state is stale
@@ -139,6 +144,7 @@ class _Stats:
     goals_rejected: int = 0
     stale_halts: int = 0
     bad_states: int = 0
+    state_age_ms: deque[float] = field(default_factory=lambda: deque(maxlen=100))
 
 
 class ControlLoop:
@@ -250,10 +256,11 @@ class ControlLoop:
         if s is None:
             return "no joint state received"
         age = now - s.stamp
+        self.stats.state_age_ms.append(age * 1e3)
         if age > c.stale_timeout:
             return (f"joint state is {age * 1e3:.0f} ms old by its stamp "
                     f"(stale_timeout {c.stale_timeout * 1e3:.0f} ms)")
-        if age < -c.stale_timeout:
+        if age < -FUTURE_TOLERANCE:
             return (f"joint state stamped {-age:.3f} s ahead of the node clock (clock mismatch: "
                     f"use_sim_time?)")
         if c.sync:
@@ -401,6 +408,7 @@ class ControlLoop:
         status = self.status
         level = {IDLE: "ok", MOVING: "ok", REACHED: "ok", REJECTED_GOAL: "warn"}.get(status, "error")
         steps = np.asarray(self.stats.step_ms, dtype=np.float64)
+        ages = np.asarray(self.stats.state_age_ms, dtype=np.float64)
         values: dict[str, object] = {
             "status": status,
             "reason": self.reason,
@@ -409,6 +417,8 @@ class ControlLoop:
             "step_ms_median": float(np.median(steps)) if steps.size else 0.0,
             "step_ms_p95": float(np.percentile(steps, 95)) if steps.size else 0.0,
             "step_ms_max": float(steps.max()) if steps.size else 0.0,
+            "state_age_ms_median": float(np.median(ages)) if ages.size else 0.0,
+            "state_age_ms_max": float(ages.max()) if ages.size else 0.0,
             "enabled": self.enabled,
             "goal": [] if self.goal is None else self.goal.tolist(),
             "distance_to_goal_m": self.dist if self.goal is not None else math.nan,
