@@ -216,7 +216,8 @@ def run(args: argparse.Namespace) -> int:
               f"[{'OK' if ok else 'MISSED'}: target p95 <= {PERIOD_LIMIT_MS:g} ms]")
         print(f"  controller step (diagnostics): median {result['controller_step_ms_median']:.2f} ms, "
               f"p95 {result['controller_step_ms_p95']:.2f} ms; statuses {', '.join(result['statuses_seen'])}; "
-              f"stale halts {result['stale_halts']} (max joint-state age {result['joint_state_age_ms_max']:.0f} ms); max slip {result['max_slip_mm']:.2f} mm")
+              f"stale halts {result['stale_halts']} (max joint-state age "
+              f"{result['joint_state_age_ms_max']:.0f} ms); max slip {result['max_slip_mm']:.2f} mm")
         print(f"  CPU: sim_bridge {cpu['sim_bridge'] * 100:.0f} %, controller {cpu['controller'] * 100:.0f} % of one "
               f"core; {os.cpu_count()} cores, load average {load_before[0]:.2f} before, "
               f"{result['loadavg_after'][0]:.2f} after")
