@@ -309,8 +309,9 @@ class ControlLoop:
             ctl.reset(s.q, s.dq)
         if stale:
             # sync: the simulation moves only on commands, so a stale state is not answered (and a
-            # restarted bridge is never sent the old target)
-            return None if self.cfg.sync else self._brake(anchor=None)
+            # restarted bridge is never sent the old target); real time: brake from the last
+            # target, unless the newest state says the robot is elsewhere (a restarted simulator)
+            return None if self.cfg.sync else self._brake(anchor=s)
         if self.new_goal is not None and self.enabled:
             self.goal, self.new_goal = self.new_goal, None
             ctl.set_goal(self.goal)
@@ -359,14 +360,14 @@ class ControlLoop:
         dt = safety.cfg.dt
         return -dq / max(t_stop, dt)
 
-    def _brake(self, anchor: _State | None) -> Tick:
+    def _brake(self, anchor: _State) -> Tick:
         """Brake the target to rest (:meth:`brake_acceleration`, integrated by the safety filter, which
         also keeps the jerk, velocity and position limits); re-anchor to the measured state
         ``anchor`` first if the target has drifted from it (e.g. a restarted robot)."""
         ctl = self.ctl
         q_t, dq_t = ctl.q_target, ctl.dq_target
         assert q_t is not None and dq_t is not None
-        if anchor is not None and np.max(np.abs(anchor.q - q_t)) > ctl.spec.rollout.reanchor_tolerance:
+        if np.max(np.abs(anchor.q - q_t)) > ctl.spec.rollout.reanchor_tolerance:
             q_t, dq_t = anchor.q.copy(), anchor.dq.copy()
         if not np.any(dq_t != 0.0):
             cmd_q, cmd_dq, cmd_ddq = q_t.copy(), np.zeros_like(q_t), np.zeros_like(q_t)
