@@ -102,11 +102,15 @@ def test_loop_rejects_goals_brakes_on_stale_states_and_resumes(loop: Any) -> Non
     assert loop.status == cn.HALTED_STALE and "old by its stamp" in loop.reason
     assert np.all(np.abs(np.diff(np.array(dqs), axis=0)) / 0.02 <= a_max + 1e-6)
     np.testing.assert_array_equal(dqs[-1], 0.0)
-    q_stop = tk.q
-    # fresh states alone do not resume; a new goal does
+    # fresh states alone do not resume; a new goal does. A robot found elsewhere (a restarted
+    # simulator) is held where it is, not sent back to the old target.
+    q_stop = tk.q.copy()
+    q_stop[0] += 0.2
     loop.on_joint_state(q_stop, np.zeros(7), t, t)
     tk = loop.tick(t, t)
     assert loop.status == cn.HALTED_STALE and not tk.stepped and "new goal" in loop.reason
+    np.testing.assert_array_equal(tk.q, q_stop)
+    np.testing.assert_array_equal(tk.dq, 0.0)
     # an invalid state (missing joint) is stale at once
     loop.on_bad_joint_state("JointState: missing joint(s) panda_joint7", t)
     loop.tick(t, t)

@@ -176,6 +176,7 @@ class ControlLoop:
         self.awaiting_since: float | None = None  #: sync: steady time of the unanswered command
         self.last_answered: float | None = None  #: sync: stamp of the last answered state
         self.dist: float = math.nan
+        self._anchor_checked: float | None = None  #: t_recv of the last state compared with the target
         self.stats = _Stats()
 
     # ------------------------------------------------------------ status
@@ -367,8 +368,11 @@ class ControlLoop:
         ctl = self.ctl
         q_t, dq_t = ctl.q_target, ctl.dq_target
         assert q_t is not None and dq_t is not None
-        if np.max(np.abs(anchor.q - q_t)) > ctl.spec.rollout.reanchor_tolerance:
+        # compare each state once: a state that stopped coming says nothing about the braking target
+        if anchor.t_recv != self._anchor_checked and \
+                np.max(np.abs(anchor.q - q_t)) > ctl.spec.rollout.reanchor_tolerance:
             q_t, dq_t = anchor.q.copy(), anchor.dq.copy()
+        self._anchor_checked = anchor.t_recv
         if not np.any(dq_t != 0.0):
             cmd_q, cmd_dq, cmd_ddq = q_t.copy(), np.zeros_like(q_t), np.zeros_like(q_t)
             ctl.safety.reset()
