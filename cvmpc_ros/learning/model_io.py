@@ -128,7 +128,7 @@ def save_model(
     }
     try:
         d.mkdir(parents=True, exist_ok=True)
-        tmp_w, tmp_m = w_path.with_suffix(".tmp"), meta_path.with_suffix(".tmp")
+        tmp_w, tmp_m = w_path.with_name(w_path.name + ".tmp"), meta_path.with_name(meta_path.name + ".tmp")
         tmp_w.write_bytes(blob)
         tmp_m.write_text(json.dumps(meta, indent=2) + "\n")
         os.replace(tmp_w, w_path)

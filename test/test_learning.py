@@ -1,0 +1,322 @@
+"""Offline learning core: observations, labelled transitions, the batched ensemble, Bellman and
+one-step cost training, and 'cvmpc train' (ROS-free, CPU, one torch thread)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from cvmpc_ros.errors import ConfigError, InputError, NotFoundError
+from cvmpc_ros.learning.dataset import (
+    DatasetError,
+    TransitionDataset,
+    concatenate,
+    synthetic_chain,
+    transitions_from_episode,
+)
+from cvmpc_ros.learning.ensemble import ValueEnsemble, ensemble_gflops
+from cvmpc_ros.learning.observations import (
+    OBS_INDEX,
+    obs_dim,
+    observe,
+    split_state,
+    state_from_tray,
+)
+from cvmpc_ros.learning.training import TrainConfig, load_train_config, train_value_ensemble
+
+GAMMA = 0.99
+CHAIN_LEN = 50  #: states per synthetic episode (49 transitions)
+
+
+# -- observations ---------------------------------------------------------------------------------
+def test_observation_sets_layout() -> None:
+    assert {k: obs_dim(k) for k in OBS_INDEX} == {"full": 18, "vel_acc_rot": 15, "vel_acc": 6, "rot": 9}
+    x = torch.arange(24.0).reshape(1, 24)
+    # full = [p, v, a, R]
+    assert observe(x, "full")[0].tolist() == [0, 1, 2, 12, 13, 14, 18, 19, 20, *range(3, 12)]
+    assert observe(x, "vel_acc")[0].tolist() == [12, 13, 14, 18, 19, 20]
+    assert observe(x, "rot")[0].tolist() == list(range(3, 12))
+    assert observe(x, "vel_acc_rot")[0].tolist() == [12, 13, 14, 18, 19, 20, *range(3, 12)]
+    xn = np.random.default_rng(0).normal(size=(5, 7, 24))
+    for k in OBS_INDEX:  # numpy and torch agree, any leading shape
+        np.testing.assert_array_equal(observe(xn, k), observe(torch.as_tensor(xn), k).numpy())
+    with pytest.raises(NotFoundError, match="observation set 'bogus'"):
+        observe(x, "bogus")
+    with pytest.raises(InputError, match="24"):
+        observe(torch.zeros(3, 23), "rot")
+
+
+def test_state_from_tray_kinematics(panda) -> None:  # type: ignore[no-untyped-def]
+    """The 24-vector is built from what TrayKinematics returns, R row-major, and splits back."""
+    from cvmpc_ros.robot.kinematics import TrayKinematics
+
+    kin = TrayKinematics(panda, dtype=torch.float64)
+    rng = np.random.default_rng(1)
+    q = torch.as_tensor(rng.uniform(panda.q_lower, panda.q_upper, (4, 7)))
+    ts = kin(q, torch.as_tensor(rng.normal(size=(4, 7))), torch.as_tensor(rng.normal(size=(4, 7))))
+    x = state_from_tray(ts.p, ts.R, ts.v, ts.w, ts.a, ts.alpha)
+    assert x.shape == (4, 24)
+    assert torch.equal(x[:, 3:6], ts.R[:, 0, :])  # first row of R
+    for got, want in zip(split_state(x), (ts.p, ts.R, ts.v, ts.w, ts.a, ts.alpha), strict=True):
+        assert torch.equal(got, want)
+    assert torch.equal(observe(x, "rot").reshape(4, 3, 3), ts.R)
+
+
+# -- transitions and dataset files -------------------------------------------------------------------
+def _states(n: int) -> np.ndarray:
+    s = np.zeros((n, 24))
+    s[:, 0] = np.arange(n)
+    s[:, 3:12] = np.eye(3).reshape(9)
+    return s
+
+
+def test_transitions_from_episode_labels() -> None:
+    s = _states(6)
+    ok = transitions_from_episode(s, None, c_friction=2.0)
+    assert ok.x.shape == (5, 24) and ok.x.dtype == np.float32
+    np.testing.assert_array_equal(ok.x_next[:, 0], ok.x[:, 0] + 1)
+    assert ok.c.tolist() == [0] * 5 and ok.done.tolist() == [False] * 4 + [True] and not ok.slipped
+    # slip at transition k=2 (x_3 is the first slipped state): labelled, and the rest dropped
+    sl = transitions_from_episode(s, 2, c_friction=2.0)
+    assert sl.x[:, 0].tolist() == [0, 1, 2] and sl.x_next[-1, 0] == 3
+    assert sl.c.tolist() == [0, 0, 2.0] and sl.done.tolist() == [False, False, True] and sl.slipped
+    for bad in (-1, 5):
+        with pytest.raises(DatasetError, match="slip_index"):
+            transitions_from_episode(s, bad)
+    with pytest.raises(DatasetError, match="at least 2"):
+        transitions_from_episode(s[:1], None)
+    s[2, 5] = np.nan
+    with pytest.raises(DatasetError, match="NaN"):
+        transitions_from_episode(s, None)
+
+
+def test_dataset_roundtrip_and_errors(tmp_path: Path) -> None:
+    ds = concatenate([transitions_from_episode(_states(5), None), transitions_from_episode(_states(7), 3, 1.5)],
+                     source="unit", c_friction=1.5, control_dt=0.02, extra_metadata={"bags": ["a", "b"]})
+    assert len(ds) == 4 + 4 and ds.n_episodes == 2 and ds.n_slips == 1
+    assert ds.episode.tolist() == [0] * 4 + [1] * 4
+    assert ds.metadata["n_slips"] == 1 and ds.metadata["bags"] == ["a", "b"]
+    p = ds.save(tmp_path / "d")  # .npz appended
+    assert p.name == "d.npz"
+    back = TransitionDataset.load(p)
+    for k in ("x", "c", "x_next", "done", "episode"):
+        np.testing.assert_array_equal(getattr(back, k), getattr(ds, k))
+        assert getattr(back, k).dtype == getattr(ds, k).dtype
+    assert back.metadata == ds.metadata and back.sha256() == ds.sha256()
+    # the file opens with allow_pickle=False and holds the metadata as JSON
+    with np.load(p, allow_pickle=False) as z:
+        assert json.loads(str(z["metadata"]))["schema"] == "cvmpc_ros.transitions/1"
+    changed = TransitionDataset(ds.x, ds.c * 2, ds.x_next, ds.done, ds.episode, ds.metadata)
+    assert changed.sha256() != ds.sha256()
+
+    with pytest.raises(DatasetError, match="does not exist"):
+        TransitionDataset.load(tmp_path / "missing.npz")
+    bad = tmp_path / "corrupt.npz"
+    bad.write_bytes(p.read_bytes()[:100])
+    with pytest.raises(DatasetError, match="not a readable"):
+        TransitionDataset.load(bad)
+    other = tmp_path / "other.npz"
+    np.savez(other, y=np.zeros(3))
+    with pytest.raises(DatasetError, match="missing x"):
+        TransitionDataset.load(other)
+    pickled = tmp_path / "pickled.npz"
+    np.savez(pickled, **{k: getattr(ds, k) for k in ("x", "c", "x_next", "done", "episode")},
+             metadata=np.array([{"a": 1}], dtype=object))
+    with pytest.raises(DatasetError):
+        TransitionDataset.load(pickled)
+    empty = concatenate([], source="none", c_friction=1.0, control_dt=0.02)
+    with pytest.raises(DatasetError, match="empty"):
+        empty.save(tmp_path / "empty.npz")
+    empty.save(tmp_path / "empty.npz", allow_empty=True)
+    with pytest.raises(DatasetError, match="no transitions"):
+        TransitionDataset.load(tmp_path / "empty.npz")
+    with pytest.raises(DatasetError, match=r"must be"):
+        TransitionDataset(ds.x[:3], ds.c, ds.x_next, ds.done, ds.episode, {})
+
+
+# -- the batched ensemble ------------------------------------------------------------------------------
+@pytest.mark.parametrize("layer_norm", [False, True])
+def test_ensemble_paths_agree(layer_norm: bool) -> None:
+    m = ValueEnsemble(9, 6, (16, 8), activation="silu", layer_norm=layer_norm, seed=3, obs_set="rot")
+    m.fit_normaliser(np.random.default_rng(0).normal(0.2, 0.5, (50, 9)), out_scale=2.0, out_shift=0.5)
+    x = torch.randn(1100, 9)
+    ref = m(x)
+    assert ref.shape == (6, 1100)
+    for chunk in (0, 100, 512):  # the fast path (folded normalisers, chunks) equals forward()
+        torch.testing.assert_close(m.evaluate(x, chunk=chunk), ref, atol=1e-5, rtol=1e-5)
+    assert m.evaluate(x.reshape(11, 100, 9)).shape == (6, 11, 100)
+    torch.testing.assert_close(m.forward_members(x, torch.tensor([4, 1])), ref[[4, 1]])
+    per_member = x[:50].unsqueeze(0).expand(6, -1, -1)  # (K, B, D) input, one batch per member
+    torch.testing.assert_close(m(per_member), ref[:, :50])
+    s24 = torch.randn(7, 24)
+    torch.testing.assert_close(m.evaluate_states(s24), m(observe(s24, "rot")), atol=1e-5, rtol=1e-5)
+    with pytest.raises(InputError):
+        m.forward_members(x, torch.tensor([6]))
+
+
+def test_ensemble_members_independently_initialised() -> None:
+    a = ValueEnsemble(6, 5, (8, 8), seed=0)
+    b = ValueEnsemble(6, 3, (8, 8), seed=0)
+    c = ValueEnsemble(6, 5, (8, 8), seed=1)
+    w = a.w0.detach()
+    assert all(not torch.equal(w[i], w[j]) for i in range(5) for j in range(i))
+    assert torch.equal(a.w1[:3], b.w1) and torch.equal(a.b0[:3], b.b0)  # member i's init ignores K
+    assert not torch.equal(a.w0, c.w0)
+
+
+def test_ensemble_gflops_reported() -> None:
+    m = ValueEnsemble(9, 80, (32, 32), obs_set="rot")
+    g = ensemble_gflops(m, 2048, repeats=3)
+    assert math.isfinite(g) and g > 0.1
+
+
+# -- training ---------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def chain() -> TransitionDataset:
+    """10 straight-line episodes of 50 states; 5 slip on their last transition (c = 1)."""
+    return synthetic_chain(n_episodes=10, length=CHAIN_LEN, slip_fraction=0.5, c_friction=1.0, seed=0)
+
+
+@pytest.fixture(scope="module")
+def chain_model(chain: TransitionDataset):  # type: ignore[no-untyped-def]
+    torch.set_num_threads(1)
+    return train_value_ensemble(chain, obs_set="full", K=8, gamma=GAMMA, epochs=200, batch_size=64, lr=1e-3,
+                                hidden=(32, 32), seed=0)
+
+
+def _analytic_value(ds: TransitionDataset, gamma: float) -> np.ndarray:
+    v = np.zeros(len(ds))
+    for e in np.unique(ds.episode):
+        idx = np.flatnonzero(ds.episode == e)
+        if ds.c[idx].max() > 0:  # slip on the last transition k: V(x_t) = gamma^(k - t) c
+            v[idx] = gamma ** (len(idx) - 1 - np.arange(len(idx))) * ds.c[idx].max()
+    return v
+
+
+def test_bellman_training_matches_analytic_values(chain: TransitionDataset, chain_model) -> None:  # type: ignore[no-untyped-def]
+    """TD(0) on Eq. 1 recovers V(x_t) = gamma^(k-t) c along slip episodes and 0 along the others:
+    the ensemble mean within 0.05 (c = 1) everywhere, each member within 0.2, and the start of a slip
+    episode (V = 0.99^48 = 0.62) is told apart from a safe one."""
+    model = chain_model.model
+    v = model.evaluate_states(torch.as_tensor(chain.x)).numpy()  # (K, T)
+    want = _analytic_value(chain, GAMMA)
+    err_mean = np.abs(v.mean(0) - want)
+    assert err_mean.max() < 0.05, f"ensemble-mean error {err_mean.max():.3f}"
+    assert np.abs(v - want).max() < 0.2
+    assert np.abs(v - want).mean() < 0.02
+    starts = np.flatnonzero(np.r_[True, np.diff(chain.episode) != 0])
+    slip_start = starts[want[starts] > 0]
+    assert np.allclose(v.mean(0)[slip_start], GAMMA ** (CHAIN_LEN - 2), atol=0.05)
+    hist = chain_model.history
+    assert hist.shape == (200, 8) and hist[-1].mean() < 0.05 * hist[0].mean()
+
+
+def test_ensemble_disagrees_off_the_data(chain: TransitionDataset, chain_model) -> None:  # type: ignore[no-untyped-def]
+    """Member std across K on states 1 m away from the data (velocity reversed) vs on the data."""
+    model = chain_model.model
+    x = torch.as_tensor(chain.x)
+    std_on = float(model.evaluate_states(x).std(0).mean())
+    far = x.clone()
+    g = torch.Generator().manual_seed(0)
+    far[:, 0:3] += torch.nn.functional.normalize(torch.randn(len(x), 3, generator=g), dim=1)
+    far[:, 12:15] *= -1
+    std_off = float(model.evaluate_states(far).std(0).mean())
+    assert std_off > 10 * std_on, f"off-data std {std_off:.4f} vs on-data {std_on:.4f}"
+
+
+def test_one_step_cost_target_learns_c() -> None:
+    """target='cost' regresses c: the slip transitions (the ones with an acceleration spike) -> 1, others -> 0."""
+    rng = np.random.default_rng(0)
+    eps = []
+    for e in range(10):
+        s = np.zeros((CHAIN_LEN, 24))
+        s[:, 3:12] = np.eye(3).reshape(9)
+        d = np.r_[rng.normal(size=2), 0.0]
+        d /= np.linalg.norm(d)
+        s[:, 0:3] = np.linspace(0.1, 0.6, CHAIN_LEN)[:, None] * d
+        s[:, 12:15] = 0.5 * d
+        slip = e % 2 == 0
+        if slip:
+            s[CHAIN_LEN - 2, 18:21] = 3.0 * d  # the acceleration that made it slip
+        eps.append(transitions_from_episode(s, CHAIN_LEN - 2 if slip else None, c_friction=1.0))
+    ds = concatenate(eps, source="unit", c_friction=1.0, control_dt=0.02)
+    res = train_value_ensemble(ds, obs_set="full", K=8, epochs=200, batch_size=64, lr=1e-3, seed=0, target="cost")
+    assert res.config.kind == "cost_ensemble"
+    c_hat = res.model.evaluate_states(torch.as_tensor(ds.x)).numpy().mean(0)
+    np.testing.assert_allclose(c_hat[ds.c > 0], 1.0, atol=0.15)
+    assert np.abs(c_hat[ds.c == 0]).max() < 0.05
+
+
+def test_training_deterministic_and_polyak(chain: TransitionDataset) -> None:
+    kw = {"obs_set": "vel_acc", "K": 3, "epochs": 2, "batch_size": 32, "hidden": (8,), "seed": 5}
+    a, b = train_value_ensemble(chain, **kw), train_value_ensemble(chain, **kw)
+    np.testing.assert_array_equal(a.history, b.history)
+    assert all(torch.equal(p, q) for p, q in zip(a.model.state_dict().values(), b.model.state_dict().values(),
+                                                   strict=True))
+    c = train_value_ensemble(chain, **{**kw, "seed": 6})
+    assert not np.array_equal(a.history, c.history)
+    reports = []
+    p = train_value_ensemble(chain, **kw, target_tau=0.005, progress=reports.append)
+    assert [r.epoch for r in reports] == [1, 2] and np.isfinite(p.history).all()
+    with pytest.raises(ConfigError, match="unknown training settings"):
+        train_value_ensemble(chain, bogus=1)
+    with pytest.raises(DatasetError, match="no transitions"):
+        train_value_ensemble(concatenate([], source="x", c_friction=1.0, control_dt=0.02))
+
+
+def test_train_config_file(tmp_path: Path) -> None:
+    assert load_train_config() == TrainConfig()  # config/learning.yaml holds the dataclass defaults
+    p = tmp_path / "l.yaml"
+    p.write_text("train:\n  hidden: [64, 16]\n  obs_set: full\n")
+    cfg = load_train_config(p)
+    assert cfg.hidden == (64, 16) and cfg.obs_set == "full" and cfg.ensemble_size == 80
+    p.write_text("train:\n  hiden: [64]\n")
+    with pytest.raises(ConfigError, match=r"train\.hiden"):
+        load_train_config(p)
+    p.write_text("train:\n  gamma: 1.5\n")
+    with pytest.raises(ConfigError, match="gamma"):
+        load_train_config(p)
+
+
+# -- cvmpc train --------------------------------------------------------------------------------------
+def _train_cli(argv: list[str]) -> int:
+    from cvmpc_ros.cli import train
+
+    parser = argparse.ArgumentParser()
+    train.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["train", *argv])
+    return int(args.func(args))
+
+
+def test_cvmpc_train(tmp_path: Path, chain: TransitionDataset, capsys: pytest.CaptureFixture[str]) -> None:
+    from cvmpc_ros.learning.model_io import load_model
+
+    data = chain.save(tmp_path / "chain.npz")
+    out = tmp_path / "model"
+    argv = [str(data), "-o", str(out), "--obs", "full", "--ensemble", "4", "--epochs", "3", "--hidden", "16", "16",
+            "--seed", "1"]
+    assert _train_cli(argv) == 0
+    text = capsys.readouterr().out
+    assert "epoch    3/3" in text and "wrote" in text
+    assert (out / "model.safetensors").is_file() and (out / "model.json").is_file()
+    assert (out / "training.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    lm = load_model(out, expect_obs="full", expect_kind="value_ensemble")
+    assert lm.model.K == 4 and lm.model.hidden == (16, 16) and lm.meta["dataset_sha256"] == chain.sha256()
+    assert lm.meta["training"]["epochs"] == 3 and lm.meta["training"]["n_slips"] == 5
+    before = (out / "model.safetensors").read_bytes()
+    with pytest.raises(InputError, match="--force"):
+        _train_cli(argv)
+    assert (out / "model.safetensors").read_bytes() == before
+    assert _train_cli([*argv, "--force", "--target", "cost", "--quiet"]) == 0
+    assert load_model(out).kind == "cost_ensemble"
+
+    empty = concatenate([], source="none", c_friction=1.0, control_dt=0.02).save(tmp_path / "e.npz", allow_empty=True)
+    with pytest.raises(DatasetError, match="no transitions"):
+        _train_cli([str(empty), "-o", str(tmp_path / "m2")])
+    assert not (tmp_path / "m2" / "model.json").exists()
