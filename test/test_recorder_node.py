@@ -68,12 +68,22 @@ class Graph:
         while time.monotonic() < t_end:
             self.ex.spin_once(timeout_sec=0.01)
 
-    def call(self, client: Any, timeout: float = 10.0) -> Any:
+    def call(self, client: Any, timeout: float = 30.0, attempt: float = 5.0) -> Any:
+        """A Trigger call; retried when the response is lost (a server that has not discovered the
+        client's response reader yet drops it: 'failed to send response (timeout)')."""
         from std_srvs.srv import Trigger
 
-        fut = client.call_async(Trigger.Request())
-        self.spin_until(fut.done, timeout, f"the response of {client.srv_name}")
-        return fut.result()
+        t_end = time.monotonic() + timeout
+        while True:
+            fut = client.call_async(Trigger.Request())
+            try:
+                self.spin_until(fut.done, min(attempt, t_end - time.monotonic()), f"the response of {client.srv_name}")
+                return fut.result()
+            except AssertionError:
+                client.remove_pending_request(fut)
+                if time.monotonic() >= t_end or self.proc.poll() is not None:
+                    raise
+                print(f"no response from {client.srv_name} within {attempt:g} s: calling again")
 
 
 @pytest.fixture
@@ -180,7 +190,8 @@ def test_episode_topics_counts_and_slip_events(recorder: Graph, tmp_path: Path) 
     assert r.success, r.message
     bag = Path(r.message)
     assert bag.parent == tmp_path / "bags"
-    assert re.fullmatch(r"episode_\d{8}-\d{6}_0000\.mcap", bag.name), bag.name
+    m = re.fullmatch(r"episode_\d{8}-\d{6}_(\d{4})\.mcap", bag.name)
+    assert m, bag.name  # _0000 unless a lost response made the test call again
     goal = PoseStamped()
     goal.header.frame_id = "world"
     goal.pose.position.x = 0.5
@@ -232,7 +243,7 @@ def test_episode_topics_counts_and_slip_events(recorder: Graph, tmp_path: Path) 
 
     # the next episode is a new file with the next counter
     r = g.call(h["start"])
-    assert r.success and r.message.endswith("_0001.mcap"), r.message
+    assert r.success and r.message.endswith(f"_{int(m.group(1)) + 1:04d}.mcap"), r.message
     assert g.call(h["stop"]).success
 
 
@@ -362,6 +373,10 @@ def test_demonstrator_sequences_episodes(recorder: Graph, tmp_path: Path) -> Non
 
     n.create_service(Trigger, "/sim_bridge/reset", on_reset)
     n.create_subscription(PoseStamped, "/goal_pose", on_goal, 10)
+    t_wait = time.monotonic()
+    g.spin_until(lambda: pub_tray.get_subscription_count() > 0 and pub_slip.get_subscription_count() > 0, 30.0,
+                 "the recorder's /sim subscriptions")
+    print(f"recorder matched after {time.monotonic() - t_wait:.2f} s")
     n.create_timer(PERIOD, tick)
     env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", ""), PYTHONUNBUFFERED="1")
     env["ROS_DOMAIN_ID"] = str(g.node.context.get_domain_id())

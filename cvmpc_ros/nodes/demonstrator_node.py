@@ -256,10 +256,19 @@ def _run_node(ros_argv: list[str]) -> int:
                 self.ex.spin_once(timeout_sec=0.02)
             return True
 
-        def call(self, client: Any, request: Any, what: str, timeout: float = 30.0) -> Any:
-            fut = client.call_async(request)
-            if not self.spin_until(fut.done, timeout):
-                raise _Abort(f"{what}: no response from {client.srv_name} within {timeout:g} s")
+        def call(self, client: Any, request: Any, what: str, timeout: float = 30.0, attempt: float = 5.0) -> Any:
+            """Call and wait; ask again after ``attempt`` s without a response (a server that has not
+            discovered this client's response reader yet drops the response), up to ``timeout``."""
+            t_end = time.monotonic() + timeout
+            while True:
+                fut = client.call_async(request)
+                if self.spin_until(fut.done, min(attempt, t_end - time.monotonic())):
+                    break
+                client.remove_pending_request(fut)
+                if time.monotonic() >= t_end:
+                    raise _Abort(f"{what}: no response from {client.srv_name} within {timeout:g} s")
+                self.get_logger().warning(f"{what}: no response from {client.srv_name} in {attempt:g} s, "
+                                          "calling again")
             res = fut.result()
             if res is None:
                 raise _Abort(f"{what}: {client.srv_name} failed: {fut.exception()}")
@@ -292,6 +301,7 @@ def _run_node(ros_argv: list[str]) -> int:
                 missing = [c.srv_name for c in required if not c.service_is_ready()]
                 raise _Abort(f"services not available after {self.service_timeout:g} s: {', '.join(missing)} "
                              "(start sim_bridge and recorder first)")
+            self.spin_until(lambda: False, 1.0)  # let the servers discover this node's response readers too
             if not self.cli_params.service_is_ready():
                 self.get_logger().warning(f"{self.cli_params.srv_name} not available: bags get no metadata")
             if self.cli_enable is not None and not self.spin_until(self.cli_enable.service_is_ready, 2.0):
