@@ -6,7 +6,8 @@
 # calls /sim_bridge/reset and /recorder/start_episode, enables the controller, publishes a goal
 # on /goal_pose (frame 'world'), waits for: tray (/sim/tray_pose) within goal_tolerance of the
 # goal at rest -> reached; slip (/sim/slip) > slip_limit -> slip (+ /recorder/mark_slip);
-# time_limit of simulation time -> timeout; then calls /recorder/stop_episode and logs a line.
+# time_limit of simulation time -> timeout; the controller's /diagnostics says halted-* ->
+# halted (rejected-goal -> rejected); then calls /recorder/stop_episode and logs a line.
 # Run sim_bridge, controller and recorder with the same object/start (and sync) first.
 demonstrator:
   ros__parameters:

@@ -302,7 +302,7 @@ def test_kill_9_loses_at_most_the_flush_period(recorder: Graph, tmp_path: Path) 
 def test_episode_monitor_outcomes() -> None:
     import numpy as np
 
-    from cvmpc_ros.nodes.demonstrator_node import REACHED, SLIP, TIMEOUT, EpisodeMonitor
+    from cvmpc_ros.nodes.demonstrator_node import HALTED, REACHED, REJECTED, SLIP, TIMEOUT, EpisodeMonitor
 
     q = np.array([1.0, 0.0, 0.0, 0.0])
     goal = np.array([0.5, 0.0, 0.4])
@@ -323,6 +323,15 @@ def test_episode_monitor_outcomes() -> None:
     for k in range(60):
         m.on_tray(PERIOD * k, goal + np.array([0.1, 0, 0]), q)
     assert m.outcome == TIMEOUT and m.elapsed == pytest.approx(1.0, abs=PERIOD)
+    m = EpisodeMonitor(goal)
+    m.on_controller("halted-limit", "from the last episode")  # before 'moving': not this goal's
+    m.on_controller("moving", "driving to the goal")
+    assert not m.outcome
+    m.on_controller("halted-limit", "safety filter: position")
+    assert m.outcome == HALTED and "position" in m.reason
+    m = EpisodeMonitor(goal)
+    m.on_controller("rejected-goal", "outside the workspace")
+    assert m.outcome == REJECTED
 
 
 @pytest.mark.ros

@@ -20,8 +20,10 @@ With ``sim_bridge`` and ``recorder`` running, for each of ``episodes`` episodes 
    ``settle_steps`` poses in a row: *reached*; the object's displacement (``/sim/slip``) above
    ``slip_limit`` (2 cm): *slip* (then, with ``mark_slip``, it calls ``/recorder/mark_slip`` so
    the bag carries the same label an operator would give); ``time_limit`` seconds of simulation
-   time (the pose stamps) since the goal: *timeout*; ``wall_time_limit`` of wall time without an
-   outcome (a stalled simulation or no controller): *stalled*,
+   time (the pose stamps) since the goal: *timeout*; the controller's ``/diagnostics`` status
+   ``halted-*`` after it started moving: *halted* (a lockstep simulation would wait for ever),
+   ``rejected-goal``: *rejected*; ``wall_time_limit`` of wall time without an outcome (a stalled
+   simulation or no controller): *stalled*,
 6. calls ``/recorder/stop_episode`` and logs one line (outcome, time, distance, slip, bag).
 
 Goals are those of ``cvmpc eval``/``cvmpc collect`` with the same ``seed`` and ``start``
@@ -51,7 +53,8 @@ HELP = """\
 Collects demonstrations through the ROS graph (node name 'demonstrator'): the demonstrator is
 a 'controller' node running controller:=mpc-friction plus this sequencing node, which per episode
 resets the simulator, starts a recorder episode, publishes a random goal and waits for the
-outcome (reached at rest, slip > slip_limit, or time_limit), then stops the episode.
+outcome (reached at rest, slip > slip_limit, time_limit, or the controller halted), then stops
+the episode.
 
 Calls (std_srvs/Trigger unless noted):
   /sim_bridge/reset                         reset robot and object
@@ -63,6 +66,7 @@ Publishes:
 Subscribes:
   /sim/tray_pose     geometry_msgs/PoseStamped  ground-truth tray pose (at goal, at rest)
   /sim/slip          std_msgs/Float64           ground-truth object displacement [m]
+  /diagnostics       diagnostic_msgs/DiagnosticArray  the controller's status (halted, rejected)
 Parameters (--ros-args -p NAME:=VALUE, or --params-file config/demonstrator.yaml):
   episodes           number of episodes (default 1)
   seed               goal seed: the goals of 'cvmpc eval --seed' (default 0)
@@ -81,14 +85,17 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/demonstrator.yaml
 """
 
 REACHED, SLIP, TIMEOUT, STALLED = "reached", "slip", "timeout", "stalled"
+HALTED, REJECTED = "halted", "rejected"  #: the controller reported halted-* / rejected-goal
 
 
 @dataclass
 class EpisodeMonitor:
     """Decides an episode's outcome from ground-truth tray poses and slip (no ROS).
 
-    Feed :meth:`on_tray` (stamp [s], position, quaternion w-x-y-z) and :meth:`on_slip`; ``outcome``
-    becomes REACHED, SLIP or TIMEOUT.
+    Feed :meth:`on_tray` (stamp [s], position, quaternion w-x-y-z), :meth:`on_slip` and
+    :meth:`on_controller` (the controller's diagnostics status); ``outcome`` becomes REACHED,
+    SLIP, TIMEOUT, HALTED (the controller halted after it started moving: a lockstep
+    simulation then waits for ever) or REJECTED (it rejected the goal).
     """
 
     goal: np.ndarray
@@ -110,6 +117,8 @@ class EpisodeMonitor:
         self.n_poses = 0
         self._prev: tuple[float, np.ndarray, np.ndarray] | None = None
         self._armed = False  # slip counts once a reading below the limit (the reset state) came
+        self._moving = False  # the controller reported 'moving' for this goal
+        self.reason = ""  #: the controller's reason for HALTED / REJECTED
 
     @property
     def elapsed(self) -> float:
@@ -126,6 +135,16 @@ class EpisodeMonitor:
         self.slip_max = max(self.slip_max, float(slip))
         if not self.outcome and self.slip_max > self.slip_limit:
             self.outcome = SLIP
+
+    def on_controller(self, status: str, reason: str = "") -> None:
+        if self.outcome:
+            return
+        if status == "moving":
+            self._moving = True
+        elif status.startswith("halted") and self._moving:
+            self.outcome, self.reason = HALTED, f"{status}: {reason}" if reason else status
+        elif status == "rejected-goal":
+            self.outcome, self.reason = REJECTED, reason
 
     def on_tray(self, t: float, p: np.ndarray, quat: np.ndarray) -> None:
         if self.outcome:  # decided: keep the numbers of that moment
@@ -181,6 +200,7 @@ class _Abort(Exception):
 
 def _run_node(ros_argv: list[str]) -> int:
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from rcl_interfaces.msg import ParameterDescriptor
     from rcl_interfaces.srv import SetParameters
@@ -233,6 +253,7 @@ def _run_node(ros_argv: list[str]) -> int:
             qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
             self.create_subscription(PoseStamped, "/sim/tray_pose", self.on_tray, qos)
             self.create_subscription(Float64, "/sim/slip", self.on_slip, qos)
+            self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 10)
             self.monitor: EpisodeMonitor | None = None
 
         # ------------------------------------------------------------ plumbing
@@ -247,6 +268,15 @@ def _run_node(ros_argv: list[str]) -> int:
         def on_slip(self, msg: Float64) -> None:
             if self.monitor is not None:
                 self.monitor.on_slip(msg.data)
+
+        def on_diagnostics(self, msg: DiagnosticArray) -> None:
+            if self.monitor is None:
+                return
+            for st in msg.status:
+                values = {kv.key: kv.value for kv in st.values}
+                if "status" in values and str(st.name).endswith("waiter controller"):
+                    why = values.get("last_rejection" if values["status"] == "rejected-goal" else "reason", "")
+                    self.monitor.on_controller(values["status"], why)
 
         def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
             t_end = time.monotonic() + timeout
@@ -335,10 +365,10 @@ def _run_node(ros_argv: list[str]) -> int:
             self.trigger(self.cli_reset, "simulator reset")
             bag = self.trigger(self.cli_start, "start episode")
             self.spin_until(lambda: False, 0.05)  # let the reset's last state go by before watching
+            self.enable_controller(True)
             mon = EpisodeMonitor(goal, self.goal_tolerance, self.rest_tolerance, self.slip_limit,
                                  self.time_limit, self.settle_steps)
             self.monitor = mon
-            self.enable_controller(True)
             self.pub_goal.publish(to_pose_stamped(goal, [1.0, 0.0, 0.0, 0.0], "world", self.get_clock().now().to_msg()))
             if not self.spin_until(lambda: bool(mon.outcome), self.wall_limit):
                 mon.outcome = STALLED
@@ -350,7 +380,7 @@ def _run_node(ros_argv: list[str]) -> int:
             self.get_logger().info(
                 f"episode {i + 1}/{self.episodes}: {mon.outcome} after {mon.time_s:.2f} s, goal "
                 f"{np.round(goal, 3).tolist()}, distance {mon.dist * 1e3:.1f} mm, max slip "
-                f"{mon.slip_max * 1e3:.1f} mm{marked} -> {stopped or bag}")
+                f"{mon.slip_max * 1e3:.1f} mm{marked}{f' ({mon.reason})' if mon.reason else ''} -> {stopped or bag}")
             return mon.outcome
 
     rclpy.init(args=ros_argv)
