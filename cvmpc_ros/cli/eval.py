@@ -31,6 +31,9 @@ def register(sub: Any) -> None:
                    help="start region; 'left' sends goals to the right half (paper case study 2)")
     p.add_argument("--time-limit", type=float, default=8.0, help="[s] per episode")
     p.add_argument("--mu", type=float, default=None, help="the controller's nominal mu (biased model)")
+    p.add_argument("--model", default=None, help="CV-MPC: model directory (default: the shipped model)")
+    p.add_argument("--lam", type=float, default=None, help="CV-MPC: pessimism lambda (paper: 20)")
+    p.add_argument("--members", type=int, default=None, help="CV-MPC: use the first K ensemble members")
     p.add_argument("--workers", type=int, default=1, help="processes to spread episodes over")
     p.add_argument("--device", default="cpu", help="torch device for the MPC (cpu, cuda)")
     p.add_argument("--json", type=Path, default=None, help="write the summary and episodes here")
@@ -60,10 +63,12 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--workers must be >= 1")
     # Fail fast on a bad name/object/config, before any worker starts.
     obj = load_object(args.object)
-    make_controller(args.controller, obj, mu=args.mu, device=args.device)
+    make_controller(args.controller, obj, mu=args.mu, model=args.model, lam=args.lam, members=args.members,
+                    device=args.device)
     cfg = EvalConfig(controller=str(args.controller), object=str(args.object), episodes=args.episodes,
                      seed=args.seed, start=args.start, time_limit=args.time_limit, mu=args.mu,
-                     workers=args.workers, device=args.device)
+                     workers=args.workers, device=args.device, model=args.model, lam=args.lam,
+                     members=args.members)
     bar = tqdm(total=args.episodes, desc=f"eval {args.controller}", unit="ep", file=sys.stderr)
     n_ok = 0
 

@@ -7,22 +7,58 @@ from pathlib import Path
 import torch
 
 from cvmpc_ros.control.controller import WaiterController
-from cvmpc_ros.control.spec import load_controller_spec
+from cvmpc_ros.control.costs.base import CostTerm
+from cvmpc_ros.control.spec import ControllerSpec, load_controller_spec
 from cvmpc_ros.control.workspace import Workspace, load_workspace
+from cvmpc_ros.errors import NotFoundError
 from cvmpc_ros.objects import ObjectSpec, load_object
+from cvmpc_ros.paths import config_dir
 from cvmpc_ros.robot.model import PandaModel, build_panda_model
+
+#: The shipped default models, by kind, relative to the config directory.
+DEFAULT_MODELS = {"value_ensemble": "models/cvmpc_cube_rot", "cost_ensemble": "models/learned_cost_cube_rot"}
+
+
+def resolve_model(path: str, kind: str) -> Path:
+    """``path``, or the shipped default model of ``kind`` when empty."""
+    if path:
+        p = Path(path)
+        if not p.exists():
+            raise NotFoundError("model", str(p))
+        return p
+    p = config_dir() / DEFAULT_MODELS[kind]
+    if not (p / "model.json").is_file():
+        raise NotFoundError("model", f"{p} (the shipped default; regenerate it with scripts/make-default-model.sh)")
+    return p
+
+
+def value_cost(spec: ControllerSpec, device: torch.device, dtype: torch.dtype) -> list[CostTerm]:
+    """The CV-MPC term of ``spec`` (empty if it has none)."""
+    ve = spec.value_ensemble
+    if ve is None:
+        return []
+    from cvmpc_ros.control.costs.value_ensemble import ValueEnsembleCost
+    from cvmpc_ros.learning.model_io import load_model
+
+    loaded = load_model(resolve_model(ve.model, ve.kind), expect_obs=ve.obs or None, expect_kind=ve.kind,
+                        device=device)
+    return [ValueEnsembleCost(ve, loaded.model, spec.mppi.horizon, loaded.gamma, device, dtype)]
 
 
 def make_controller(name: str | Path, obj: str | Path | ObjectSpec | None, *, mu: float | None = None,
+                    model: str | None = None, lam: float | None = None, members: int | None = None,
                     panda: PandaModel | None = None, workspace: Workspace | None = None,
                     device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32) -> WaiterController:
-    """The controller ``name`` believing ``obj``'s properties (``mu`` overrides its nominal mu).
+    """The controller ``name`` believing ``obj``'s properties (``mu`` overrides its nominal mu);
+    ``model``/``lam``/``members`` override a CV-MPC controller's model path, lambda and K.
 
     Raises:
-        NotFoundError: unknown controller or object (lists the available names).
-        ConfigError: an invalid controller file.
+        NotFoundError: unknown controller, object or model (lists the available names).
+        ConfigError: an invalid controller file or override.
+        ModelError: a model of the wrong kind / observation set, or a damaged one.
     """
-    spec = load_controller_spec(name, mu=mu)
+    spec = load_controller_spec(name, mu=mu, model=model, lam=lam, members=members)
     o = obj if isinstance(obj, ObjectSpec) or obj is None else load_object(obj)
+    dev = torch.device(device)
     return WaiterController(spec, panda or build_panda_model(), o, workspace or load_workspace(),
-                            device=device, dtype=dtype)
+                            device=dev, dtype=dtype, extra_costs=value_cost(spec, dev, dtype))

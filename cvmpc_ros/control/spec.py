@@ -8,6 +8,7 @@ biased demonstrator.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from cvmpc_ros.control.costs.manipulability import ManipulabilityCostConfig
 from cvmpc_ros.control.costs.posture import PostureCostConfig
 from cvmpc_ros.control.costs.stop import StopCostConfig
 from cvmpc_ros.control.costs.tray_motion import OrientationCostConfig, TrayVelocityCostConfig
+from cvmpc_ros.control.costs.value_ensemble import ValueEnsembleCostConfig
 from cvmpc_ros.control.friction import FrictionModelConfig
 from cvmpc_ros.control.safety import SafetyConfig
 from cvmpc_ros.errors import ConfigError
@@ -60,26 +62,26 @@ class ControllerSpec:
     friction_cone: FrictionConeCostConfig | None
     friction_model: FrictionModelConfig
     nominal: NominalObject
+    value_ensemble: ValueEnsembleCostConfig | None = None  #: CV-MPC's conservative return
     source: Path | None = None
-    #: Sections this module does not know (a later component's, e.g. the value ensemble).
-    extra: tuple[tuple[str, Any], ...] = ()
 
 
 KNOWN = {"description", "mppi", "rollout", "safety", "goal", "joint_limits", "stop", "manipulability",
-         "posture", "tray_velocity", "orientation", "friction_cone", "friction_model", "nominal"}
-#: Sections owned by other components (validated there).
-EXTENSIONS = {"value_ensemble"}
+         "posture", "tray_velocity", "orientation", "friction_cone", "friction_model", "nominal",
+         "value_ensemble"}
 
 
 def controller_names() -> list[str]:
     return available_names("controllers")
 
 
-def load_controller_spec(name_or_path: str | Path, *, mu: float | None = None) -> ControllerSpec:
+def load_controller_spec(name_or_path: str | Path, *, mu: float | None = None, model: str | None = None,
+                         lam: float | None = None, members: int | None = None) -> ControllerSpec:
     """Load ``config/controllers/<name>.yaml`` (or a path).
 
     Args:
         mu: overrides the friction model's nominal mu (the biased demonstrator's belief).
+        model, lam, members: override the value-ensemble term's model path, lambda and K.
 
     Raises:
         NotFoundError: unknown controller (lists the available ones).
@@ -88,8 +90,8 @@ def load_controller_spec(name_or_path: str | Path, *, mu: float | None = None) -
     path = resolve_named("controller", "controllers", name_or_path)
     data = load_yaml(path)
     for key in data:
-        if key not in KNOWN | EXTENSIONS:
-            raise ConfigError(f"unknown section; known: {', '.join(sorted(KNOWN | EXTENSIONS))}",
+        if key not in KNOWN:
+            raise ConfigError(f"unknown section; known: {', '.join(sorted(KNOWN))}",
                               path=path, field=str(key))
     f = Fields(data, path)
 
@@ -127,9 +129,24 @@ def load_controller_spec(name_or_path: str | Path, *, mu: float | None = None) -
         friction_model=dataclass_from_mapping(FrictionModelConfig, data.get("friction_model"), path,
                                               "friction_model."),
         nominal=nominal,
+        value_ensemble=opt(ValueEnsembleCostConfig, "value_ensemble"),
         source=path,
-        extra=tuple((k, data[k]) for k in data if k in EXTENSIONS),
     )
+    ve = spec.value_ensemble
+    if ve is not None and (model is not None or lam is not None or members is not None):
+        ve = dataclasses.replace(ve, model=ve.model if model is None else model,
+                                 lam=ve.lam if lam is None else lam,
+                                 members=ve.members if members is None else members)
+        spec = dataclasses.replace(spec, value_ensemble=ve)
+    if ve is not None:
+        if not ve.lam > 0:
+            raise ConfigError(f"lambda must be > 0, got {ve.lam}", path=path, field="value_ensemble.lam")
+        if ve.members < 0:
+            raise ConfigError(f"K must be >= 0 (0 = all), got {ve.members}", path=path,
+                              field="value_ensemble.members")
+    elif model or lam is not None or members is not None:
+        raise ConfigError(f"controller '{path.stem}' has no value ensemble: model/lambda/K do not apply",
+                          path=path, field="value_ensemble")
     if spec.rollout.n_uniform > mppi.horizon:
         raise ConfigError(f"exceeds the horizon {mppi.horizon}", path=path, field="rollout.n_uniform")
     return spec

@@ -23,6 +23,9 @@ class EvalConfig:
     workers: int = 1
     trace_episodes: int = 4  #: keep time series of the first few (for --plot)
     device: str = "cpu"
+    model: str | None = None  #: CV-MPC controllers: model path (None: the config's / shipped default)
+    lam: float | None = None  #: CV-MPC controllers: pessimism lambda override
+    members: int | None = None  #: CV-MPC controllers: K override
 
 
 def episode_goals(cfg: EvalConfig) -> list[np.ndarray]:
@@ -54,7 +57,8 @@ def _init_worker(cfg: EvalConfig, threads: int) -> None:
     torch.set_num_threads(threads)
     obj = load_object(cfg.object)
     _WORKER["obj"] = obj
-    _WORKER["ctrl"] = make_controller(cfg.controller, obj, mu=cfg.mu, device=cfg.device)
+    _WORKER["ctrl"] = make_controller(cfg.controller, obj, mu=cfg.mu, model=cfg.model, lam=cfg.lam,
+                                      members=cfg.members, device=cfg.device)
     _WORKER["sim"] = Simulator(obj)
     _WORKER["cfg"] = cfg
 
@@ -94,7 +98,8 @@ def evaluate(cfg: EvalConfig, progress: Callable[[int, EpisodeResult], None] | N
     episodes = [results[i] for i in sorted(results)]
     summary: dict[str, object] = {
         "controller": cfg.controller, "object": cfg.object, "seed": cfg.seed, "start": cfg.start,
-        "mu_nominal": cfg.mu, "time_limit_s": cfg.time_limit,
+        "mu_nominal": cfg.mu, "time_limit_s": cfg.time_limit, "model": cfg.model, "lam": cfg.lam,
+        "members": cfg.members,
     }
     summary.update(summarize(episodes))
     summary["episodes"] = [e.to_json() for e in episodes]

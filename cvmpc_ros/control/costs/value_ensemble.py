@@ -1,0 +1,113 @@
+"""The conservative ensemble return of CV-MPC (paper Eq. 2).
+
+For every rollout n and ensemble member i:
+
+    G_i(n) = sum_h gamma^h V_i(x_{n,h})                         (each member's own H-step return)
+    ISP:  G_pess(n) = log sum_i exp(G_i(n) / lambda)            (initial-state pessimism, default)
+    PWP:  G_pess(n) = sum_h gamma^h log sum_i exp(V_i(x_{n,h}) / lambda)   (point-wise, the ablation)
+
+The return belongs to the whole rollout, so the term puts ``weight * G_pess`` on the first step
+(the optimizer's discount is 1 there) and zero on the others. With ``target: cost`` models (the
+``mpc-learned-cost`` baseline) V is the learned one-step cost instead of the value.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import torch
+
+from cvmpc_ros.control.trajectory import RolloutTrajectory
+from cvmpc_ros.errors import ConfigError
+from cvmpc_ros.learning.ensemble import ValueEnsemble
+from cvmpc_ros.learning.observations import obs_index
+
+PESSIMISM = ("isp", "pwp")
+
+
+@dataclass(frozen=True)
+class ValueEnsembleCostConfig:
+    weight: float = 1.0  #: [-] on G_pess
+    lam: float = 20.0  #: [cost] pessimism temperature lambda (> 0)
+    members: int = 0  #: [-] first K members used (0: all of the model's)
+    pessimism: str = "isp"  #: 'isp' (paper default) or 'pwp' (ablation)
+    gamma: float = 0.0  #: [-] discount of the H-step return (0: the model's training gamma)
+    stride: int = 1  #: [-] query V at every stride-th horizon step (cost of the term / stride)
+    chunk: int = 512  #: [-] states per batched ensemble pass (cache-sized chunks are fastest)
+    model: str = ""  #: model path ('' = the shipped default)
+    obs: str = ""  #: the observation set the controller expects ('' = whatever the model has)
+    kind: str = "value_ensemble"  #: the model kind: 'value_ensemble' or 'cost_ensemble'
+
+
+class ValueEnsembleCost:
+    """Weighted pessimistic ensemble return on the rollout's tray states (see module docstring).
+
+    Args:
+        cfg: the term's settings (validated here; errors name the field).
+        model: the trained ensemble (its obs_set decides the observation).
+        horizon_dt: (H,) step lengths, only for their count.
+        train_gamma: the discount the model was trained with (used when ``cfg.gamma`` is 0).
+    """
+
+    name: ClassVar[str] = "value_ensemble"
+    needs_jacobian: ClassVar[bool] = False
+
+    def __init__(self, cfg: ValueEnsembleCostConfig, model: ValueEnsemble, horizon: int, train_gamma: float,
+                 device: torch.device, dtype: torch.dtype):
+        if not cfg.lam > 0:
+            raise ConfigError(f"lambda must be > 0, got {cfg.lam}", field="value_ensemble.lam")
+        if cfg.pessimism not in PESSIMISM:
+            raise ConfigError(f"'{cfg.pessimism}' is not one of {', '.join(PESSIMISM)}",
+                              field="value_ensemble.pessimism")
+        if cfg.members < 0 or cfg.members > model.K:
+            raise ConfigError(f"K = {cfg.members} members asked for, the model has {model.K}",
+                              field="value_ensemble.members")
+        if cfg.stride < 1:
+            raise ConfigError(f"must be >= 1, got {cfg.stride}", field="value_ensemble.stride")
+        if model.obs_set is None:
+            raise ConfigError("the model has no observation set", field="value_ensemble.model")
+        if cfg.obs and cfg.obs != model.obs_set:
+            raise ConfigError(f"the controller expects observations '{cfg.obs}' but the model was trained on "
+                              f"'{model.obs_set}'", field="value_ensemble.obs")
+        self.cfg = cfg
+        self.K = cfg.members or model.K
+        self.model = model.to(device=device, dtype=dtype).eval()
+        self._members = torch.arange(self.K, device=device)
+        self._full = self.K == model.K
+        gamma = cfg.gamma if cfg.gamma > 0 else train_gamma
+        steps = torch.arange(0, horizon, cfg.stride, device=device)
+        self._steps = steps  # (Hs,) the queried horizon steps
+        self._disc = (gamma ** steps.to(dtype)).to(dtype)  # (Hs,)
+        self._inv_lam = 1.0 / cfg.lam
+        self._obs_idx = obs_index(model.obs_set, device)
+        self._combine = self._isp if cfg.pessimism == "isp" else self._pwp
+        self.obs_set = model.obs_set
+        self.horizon = horizon
+
+    def values(self, traj: RolloutTrajectory) -> torch.Tensor:
+        """(K, N, Hs) member values at the queried steps."""
+        t = traj.tray
+        s = self._steps
+        # The observation sets use R (row-major), v and a; build just the features we need.
+        x = torch.cat([t.p[:, s], t.R[:, s].flatten(-2), t.v[:, s], t.w[:, s], t.a[:, s], t.alpha[:, s]], dim=-1)
+        obs = x.index_select(-1, self._obs_idx)
+        v = self.model.evaluate(obs, chunk=self.cfg.chunk)  # (K_model, N, Hs)
+        return v if self._full else v.index_select(0, self._members)
+
+    def _isp(self, v: torch.Tensor) -> torch.Tensor:
+        G = (v * self._disc).sum(-1)  # (K, N)
+        return torch.logsumexp(G * self._inv_lam, dim=0)
+
+    def _pwp(self, v: torch.Tensor) -> torch.Tensor:
+        return (torch.logsumexp(v * self._inv_lam, dim=0) * self._disc).sum(-1)
+
+    def pessimistic_return(self, traj: RolloutTrajectory) -> torch.Tensor:
+        """(N,) G_pess of each rollout."""
+        return self._combine(self.values(traj))
+
+    def __call__(self, traj: RolloutTrajectory) -> torch.Tensor:
+        g = self.pessimistic_return(traj)
+        out = torch.zeros(g.shape[0], self.horizon, dtype=g.dtype, device=g.device)
+        out[:, 0] = self.cfg.weight * g
+        return out

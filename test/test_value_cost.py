@@ -1,0 +1,97 @@
+"""CV-MPC's conservative ensemble return (paper Eq. 2) and its configuration errors."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from cvmpc_ros.control.costs.value_ensemble import ValueEnsembleCost, ValueEnsembleCostConfig
+from cvmpc_ros.control.factory import make_controller
+from cvmpc_ros.control.rollout import RolloutState
+from cvmpc_ros.control.spec import load_controller_spec
+from cvmpc_ros.errors import ConfigError, CvmpcError, NotFoundError
+from cvmpc_ros.learning.ensemble import ValueEnsemble
+from cvmpc_ros.learning.model_io import save_model
+
+
+@pytest.fixture
+def model_dir(tmp_path: Path) -> Path:
+    m = ValueEnsemble(9, 6, (8, 8), obs_set="rot", seed=3)
+    save_model(tmp_path / "m", m, kind="value_ensemble", gamma=0.9)
+    return tmp_path / "m"
+
+
+def _traj(panda, n: int = 5):  # type: ignore[no-untyped-def]
+    ctrl = make_controller("mpc-goal", None, panda=panda)
+    st = RolloutState(q=torch.tensor(panda.config.home_q("center"), dtype=torch.float32), dq=torch.zeros(7),
+                      goal=torch.tensor([0.5, 0.2, 0.5]))
+    acts = torch.randn(n, ctrl.rollout.horizon, 7)
+    return ctrl.rollout.trajectory(st, acts), ctrl.rollout.horizon
+
+
+@pytest.mark.parametrize("pess", ["isp", "pwp"])
+def test_pessimistic_return_matches_equation_2(panda, pess: str) -> None:  # type: ignore[no-untyped-def]
+    traj, H = _traj(panda)
+    m = ValueEnsemble(9, 6, (8, 8), obs_set="rot", seed=3)
+    lam, gamma = 0.7, 0.9
+    cfg = ValueEnsembleCostConfig(lam=lam, pessimism=pess, weight=2.0, members=4)
+    cost = ValueEnsembleCost(cfg, m, H, gamma, torch.device("cpu"), torch.float32)
+    out = cost(traj)
+    assert out.shape == (5, H) and not out[:, 1:].any()
+    # by hand: V_i(x_{n,h}) from the rotation (row-major), members 0..3
+    obs = traj.tray.R.reshape(5, H, 9)
+    V = m(obs.reshape(-1, 9)).reshape(m.K, 5, H)[:4].detach()
+    disc = gamma ** torch.arange(H, dtype=torch.float32)
+    if pess == "isp":
+        G = (V * disc).sum(-1)
+        ref = torch.log(torch.exp(G / lam).sum(0))
+    else:
+        ref = (torch.log(torch.exp(V / lam).sum(0)) * disc).sum(-1)
+    assert torch.allclose(out[:, 0], 2.0 * ref, rtol=1e-4, atol=1e-4), f"{out[:, 0]} vs {2 * ref}"
+
+
+def test_isp_is_less_pessimistic_than_pwp(panda) -> None:  # type: ignore[no-untyped-def]
+    """With gamma = 1: sum_i prod_h e^{a_ih} <= prod_h sum_i e^{a_ih} (all terms positive), so
+    PWP = sum_h LSE_i(V_ih / lam) >= LSE_i(sum_h V_ih / lam) = ISP — the over-pessimism of PWP."""
+    traj, H = _traj(panda)
+    m = ValueEnsemble(9, 6, (8, 8), obs_set="rot", seed=3)
+    isp = ValueEnsembleCost(ValueEnsembleCostConfig(lam=1.0), m, H, 1.0, torch.device("cpu"), torch.float32)
+    pwp = ValueEnsembleCost(ValueEnsembleCostConfig(lam=1.0, pessimism="pwp"), m, H, 1.0, torch.device("cpu"),
+                            torch.float32)
+    a, b = isp.pessimistic_return(traj), pwp.pessimistic_return(traj)
+    assert bool((b >= a - 1e-5).all()), f"PWP {b} < ISP {a}"
+
+
+def test_configuration_errors(panda, model_dir: Path, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    m = ValueEnsemble(9, 6, (8, 8), obs_set="rot")
+    dev = torch.device("cpu")
+    with pytest.raises(ConfigError, match="lambda must be > 0"):
+        ValueEnsembleCost(ValueEnsembleCostConfig(lam=0.0), m, 10, 0.9, dev, torch.float32)
+    with pytest.raises(ConfigError, match="K = 7 members asked for, the model has 6"):
+        ValueEnsembleCost(ValueEnsembleCostConfig(members=7), m, 10, 0.9, dev, torch.float32)
+    with pytest.raises(ConfigError, match="expects observations 'vel_acc'"):
+        ValueEnsembleCost(ValueEnsembleCostConfig(obs="vel_acc"), m, 10, 0.9, dev, torch.float32)
+    # through the named controller: a model on another observation set, a missing one, K, lambda
+    other = ValueEnsemble(6, 6, (8, 8), obs_set="vel_acc")
+    save_model(tmp_path / "va", other, kind="value_ensemble", gamma=0.9)
+    with pytest.raises(CvmpcError, match="vel_acc"):
+        make_controller("cvmpc", None, panda=panda, model=str(tmp_path / "va"))
+    with pytest.raises(NotFoundError, match="nope"):
+        make_controller("cvmpc", None, panda=panda, model=str(tmp_path / "nope"))
+    with pytest.raises(ConfigError, match="K = 80 members asked for, the model has 6"):
+        make_controller("cvmpc", None, panda=panda, model=str(model_dir))
+    with pytest.raises(ConfigError, match="lambda must be > 0"):
+        load_controller_spec("cvmpc", lam=-1.0)
+    with pytest.raises(CvmpcError, match="cost_ensemble|kind"):
+        make_controller("mpc-learned-cost", None, panda=panda, model=str(model_dir), members=6)
+    ctrl = make_controller("cvmpc", None, panda=panda, model=str(model_dir), members=6)
+    ctrl.reset(panda.config.home_q("center"))
+    ctrl.set_goal(np.array([0.5, 0.2, 0.5]))
+    r = ctrl.step(panda.config.home_q("center"), np.zeros(7))
+    assert np.all(np.isfinite(r.command.q))
+    spec = load_controller_spec("cvmpc")
+    assert spec.value_ensemble is not None and dataclasses.replace(spec.value_ensemble).lam == 20.0
