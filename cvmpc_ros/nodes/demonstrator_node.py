@@ -9,7 +9,9 @@ The demonstrator of the paper is the friction-constrained MPC; on the graph it i
 With ``sim_bridge`` and ``recorder`` running, for each of ``episodes`` episodes it
 
 1. disables the controller (``/controller/enable`` false, when that service exists) so that it
-   brakes and does not chase the old goal from the reset state,
+   brakes and does not chase the old goal from the reset state, and waits until the tray is at
+   rest (or, lockstep, the simulation stops moving): a reset in the middle of braking would let
+   the controller brake towards the old target,
 2. sets the recorder's ``metadata.*`` parameters (object, seed, start, goal, source 'sim',
    controller) through its parameter services,
 3. calls ``/sim_bridge/reset`` and ``/recorder/start_episode``, enables the controller again,
@@ -88,6 +90,13 @@ REACHED, SLIP, TIMEOUT, STALLED = "reached", "slip", "timeout", "stalled"
 HALTED, REJECTED = "halted", "rejected"  #: the controller reported halted-* / rejected-goal
 
 
+def tray_speed(dt: float, p0: np.ndarray, q0: np.ndarray, p1: np.ndarray, q1: np.ndarray) -> float:
+    """||[v; w]|| between two poses ``dt`` seconds apart (quaternions w-x-y-z)."""
+    v = float(np.linalg.norm(np.asarray(p1) - np.asarray(p0))) / dt
+    w = 2.0 * math.acos(min(1.0, abs(float(np.dot(q1, q0))))) / dt
+    return math.hypot(v, w)
+
+
 @dataclass
 class EpisodeMonitor:
     """Decides an episode's outcome from ground-truth tray poses and slip (no ROS).
@@ -163,9 +172,7 @@ class EpisodeMonitor:
             self._prev = prev
             return
         self.n_poses += 1
-        v = float(np.linalg.norm(p - prev[1])) / dt
-        w = 2.0 * math.acos(min(1.0, abs(float(np.dot(quat, prev[2]))))) / dt
-        if self.dist < self.goal_tolerance and math.hypot(v, w) < self.rest_tolerance:
+        if self.dist < self.goal_tolerance and tray_speed(dt, prev[1], prev[2], p, quat) < self.rest_tolerance:
             self.at_rest += 1
             if self.reached_at is None:
                 self.reached_at = t
@@ -255,15 +262,39 @@ def _run_node(ros_argv: list[str]) -> int:
             self.create_subscription(Float64, "/sim/slip", self.on_slip, qos)
             self.create_subscription(DiagnosticArray, "/diagnostics", self.on_diagnostics, 10)
             self.monitor: EpisodeMonitor | None = None
+            self.last_pose: tuple[float, np.ndarray, np.ndarray] | None = None
+            self.last_pose_wall = -math.inf  # [s] monotonic arrival of the newest fresh pose
+            self.last_speed = math.inf
+            self.n_fresh = 0  # poses with a new stamp
 
         # ------------------------------------------------------------ plumbing
         def on_tray(self, msg: PoseStamped) -> None:
+            try:
+                pos, quat, _, t = pose_stamped_to_arrays(msg)
+            except CvmpcError:
+                return
+            prev = self.last_pose
+            if prev is None or t > prev[0] + 1e-9:
+                self.last_pose, self.last_pose_wall = (t, pos, quat), time.monotonic()
+                self.n_fresh += 1
+                if prev is not None:
+                    self.last_speed = tray_speed(t - prev[0], prev[1], prev[2], pos, quat)
             if self.monitor is not None:
-                try:
-                    pos, quat, _, t = pose_stamped_to_arrays(msg)
-                except CvmpcError:
-                    return
                 self.monitor.on_tray(t, pos, quat)
+
+        def wait_at_rest(self, timeout: float = 10.0, quiet: float = 0.5) -> None:
+            """Until the tray is at rest (two fresh poses) or no fresh pose came for ``quiet`` s
+            (a lockstep simulation that nobody commands): so that the simulator is not reset while
+            the controller is still braking (it would then brake towards the old target)."""
+            n0 = self.n_fresh
+
+            def settled() -> bool:
+                if self.n_fresh >= n0 + 2 and self.last_speed < self.rest_tolerance:
+                    return True
+                return time.monotonic() - self.last_pose_wall > quiet
+
+            if not self.spin_until(settled, timeout):
+                self.get_logger().warning(f"the tray is not at rest after {timeout:g} s; resetting anyway")
 
         def on_slip(self, msg: Float64) -> None:
             if self.monitor is not None:
@@ -358,6 +389,7 @@ def _run_node(ros_argv: list[str]) -> int:
         def episode(self, i: int, goal: np.ndarray) -> str:
             self.monitor = None
             self.enable_controller(False)
+            self.wait_at_rest()
             if self.cli_params.service_is_ready():
                 self.set_metadata({"object": self.object, "seed": str(self.seed), "start": self.start,
                                    "goal": str([float(x) for x in goal]), "source": "sim",
