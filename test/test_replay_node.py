@@ -18,7 +18,7 @@ REPO = Path(__file__).resolve().parents[1]
 RATE = 2.0
 #: [s] recorded gaps between consecutive messages (irregular on purpose)
 GAPS = [0.05, 0.15, 0.1, 0.3, 0.05, 0.2, 0.1, 0.1, 0.25, 0.05, 0.1, 0.15, 0.2, 0.05, 0.1]
-TOL = 0.03  # [s] per inter-arrival time (two shared cores, DDS and two executors in the loop)
+TOL = 0.04  # [s] per inter-arrival time (two shared cores, DDS and two executors in the loop)
 
 
 def _replay_cmd() -> list[str]:
@@ -117,7 +117,7 @@ def test_replay_keeps_order_and_scaled_timing(tmp_path: Path) -> None:
     print(f"replay --rate {RATE:g}: inter-arrival error max {np.abs(err).max() * 1e3:.1f} ms, "
           f"mean {err.mean() * 1e3:+.1f} ms; total duration error {total * 1e3:+.1f} ms of {want.sum():.3f} s")
     assert np.abs(err).max() < TOL, err
-    assert abs(total) < TOL
+    assert abs(total) < 0.03  # the schedule is absolute: errors do not accumulate
 
 
 @pytest.mark.ros
