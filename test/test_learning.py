@@ -320,3 +320,12 @@ def test_cvmpc_train(tmp_path: Path, chain: TransitionDataset, capsys: pytest.Ca
     with pytest.raises(DatasetError, match="no transitions"):
         _train_cli([str(empty), "-o", str(tmp_path / "m2")])
     assert not (tmp_path / "m2" / "model.json").exists()
+
+
+def test_ensemble_and_training_on_device(chain: TransitionDataset, device: str) -> None:
+    """Every torch device present: the fast path equals forward(), and a short training runs there."""
+    res = train_value_ensemble(chain, obs_set="rot", K=3, epochs=1, batch_size=64, hidden=(8,), device=device)
+    m = res.model
+    assert m.device.type == torch.device(device).type
+    x = torch.as_tensor(chain.x, device=device) + 0.01 * torch.randn(len(chain), 24, device=device)
+    torch.testing.assert_close(m.evaluate_states(x, chunk=256), m(observe(x, "rot")), atol=1e-4, rtol=1e-4)
