@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 #: What ``ros2 run cvmpc_ros <executable>`` can launch (later issues extend this list).
-EXECUTABLES = ["cvmpc", "sim_bridge"]
+EXECUTABLES = ["cvmpc", "sim_bridge", "controller", "demonstrator", "recorder", "replay"]
 
 
 def _copy_source(dst: Path) -> None:
@@ -53,6 +53,16 @@ def test_executables_installed(install_tree: Path) -> None:
     assert not missing, f"missing in {libdir}: {missing} (present: {present})"
     for e in EXECUTABLES:
         assert os.access(libdir / e, os.X_OK), f"{libdir / e} is not executable"
+
+
+def test_executables_answer_help(install_tree: Path) -> None:
+    prefix = install_tree / "cvmpc_ros"
+    site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+    env = dict(os.environ, AMENT_PREFIX_PATH=str(prefix), PYTHONPATH=str(site))
+    for e in EXECUTABLES:
+        r = subprocess.run([sys.executable, str(prefix / "lib" / "cvmpc_ros" / e), "--help"], env=env,
+                           capture_output=True, text=True, timeout=120, cwd=install_tree)
+        assert r.returncode == 0 and "usage" in r.stdout.lower(), f"{e} --help: rc {r.returncode}\n{r.stderr[-2000:]}"
 
 
 def test_share_directory_found_by_ament_index(install_tree: Path) -> None:

@@ -86,7 +86,7 @@ def test_configuration_errors(panda, model_dir: Path, tmp_path: Path) -> None:  
         make_controller("cvmpc", None, panda=panda, model=str(model_dir))
     with pytest.raises(ConfigError, match="lambda must be > 0"):
         load_controller_spec("cvmpc", lam=-1.0)
-    with pytest.raises(CvmpcError, match="cost_ensemble|kind"):
+    with pytest.raises(CvmpcError, match=r"cost_ensemble|kind"):
         make_controller("mpc-learned-cost", None, panda=panda, model=str(model_dir), members=6)
     ctrl = make_controller("cvmpc", None, panda=panda, model=str(model_dir), members=6)
     ctrl.reset(panda.config.home_q("center"))
