@@ -7,10 +7,14 @@ Value target (``target='value'``), per member ``i``, on its own minibatch:
 TD(0) semi-gradient: the bootstrap ``V_i^-`` gets no gradient. With ``target_tau >= 1`` (the
 default) it is the *same* network evaluated under ``no_grad`` — what the paper's code did.
 With ``target_tau < 1`` it is a Polyak-averaged copy updated after every step by
-``phi^- <- (1 - tau) phi^- + tau phi`` (e.g. tau = 0.005), which is steadier but propagates the
-sparse slip cost back along an episode roughly 1/tau times slower; with our short
-(~200-step) episodes, the same-network target converged faster in the chain test
-(``test/test_learning.py``) at equal wall time.
+``phi^- <- (1 - tau) phi^- + tau phi``, steadier but slower to carry the sparse slip cost back
+along an episode. Measured on the 10-episode x 50-state chain of ``test/test_learning.py``
+(K = 8, 3,200 steps, lr 1e-3): same network max error of the ensemble mean 0.024; tau = 0.05:
+0.010; tau = 0.005: 0.66 (not converged). The paper's choice is the default.
+
+Threads: train with ONE torch thread on this 2-core machine. K = 80 x [32, 32], batch 256:
+16-17 ms per step with 1 thread, 140 ms with 2 while anything else runs (measured side by
+side); ``cvmpc train --threads`` defaults to 1.
 
 Cost target (``target='cost'``, the ``mpc-learned-cost`` baseline): ``L_i = mean_b (C_i(x_b) - c_b)^2``.
 
