@@ -10,6 +10,12 @@ CORE_MODULES = [
     "cvmpc_ros.robot.model",
     "cvmpc_ros.objects",
     "cvmpc_ros.cli.main",
+    "cvmpc_ros.control.factory",
+    "cvmpc_ros.control.costs.value_ensemble",
+    "cvmpc_ros.learning.training",
+    "cvmpc_ros.learning.model_io",
+    "cvmpc_ros.bags.reader",
+    "cvmpc_ros.bags.episodes",
 ]
 
 

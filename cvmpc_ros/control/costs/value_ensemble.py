@@ -60,9 +60,6 @@ class ValueEnsembleCost:
         if cfg.pessimism not in PESSIMISM:
             raise ConfigError(f"'{cfg.pessimism}' is not one of {', '.join(PESSIMISM)}",
                               field="value_ensemble.pessimism")
-        if cfg.members < 0 or cfg.members > model.K:
-            raise ConfigError(f"K = {cfg.members} members asked for, the model has {model.K}",
-                              field="value_ensemble.members")
         if cfg.stride < 1:
             raise ConfigError(f"must be >= 1, got {cfg.stride}", field="value_ensemble.stride")
         if model.obs_set is None:
@@ -70,6 +67,9 @@ class ValueEnsembleCost:
         if cfg.obs and cfg.obs != model.obs_set:
             raise ConfigError(f"the controller expects observations '{cfg.obs}' but the model was trained on "
                               f"'{model.obs_set}'", field="value_ensemble.obs")
+        if cfg.members < 0 or cfg.members > model.K:
+            raise ConfigError(f"K = {cfg.members} members asked for, the model has {model.K}",
+                              field="value_ensemble.members")
         self.cfg = cfg
         self.K = cfg.members or model.K
         self.model = model.to(device=device, dtype=dtype).eval()
