@@ -99,3 +99,17 @@ def test_collect_writes_bags_rosbags_reads_them(tmp_path: Path) -> None:
     assert cvmpc(["label", str(d), "-o", str(out)]) == 0
     ds = TransitionDataset.load(out)
     assert len(ds) == n - 1 and ds.n_episodes == 1
+
+
+def test_collect_is_reproducible(tmp_path: Path) -> None:
+    """Same seed, same demonstrations: the shipped model's recipe can be rerun bit for bit."""
+    pytest.importorskip("mujoco")
+    from cvmpc_ros.bags.episodes import tray_states
+    from cvmpc_ros.bags.reader import read_bag
+
+    runs = []
+    for name in ("a", "b"):
+        d = tmp_path / name
+        assert cvmpc(["collect", str(d), "--episodes", "1", "--workers", "1", "--seed", "5", "--time-limit", "1.5"]) == 0
+        runs.append(tray_states(read_bag(next(d.glob("*.mcap"))))[1])
+    assert runs[0].shape == runs[1].shape and np.array_equal(runs[0], runs[1])

@@ -522,8 +522,12 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             threads = int(self.declare_parameter("torch_threads", 1, threads_desc).value)
 
             torch.set_num_threads(threads)
-            self.ctl = make_controller(name, obj, mu=mu if mu > 0.0 else None, device=device)
-            if self.model_path and not name.startswith("cv"):
+            from cvmpc_ros.control.spec import load_controller_spec
+
+            has_values = load_controller_spec(name).value_ensemble is not None
+            self.ctl = make_controller(name, obj, mu=mu if mu > 0.0 else None, device=device,
+                                       model=(self.model_path or None) if has_values else None)
+            if self.model_path and not has_values:
                 self.get_logger().info(f"parameter model '{self.model_path}' is ignored by controller '{name}'")
             dt = self.ctl.dt
             if abs(1.0 / self.rate - dt) > 1e-9:
