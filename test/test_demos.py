@@ -110,6 +110,7 @@ def test_collect_is_reproducible(tmp_path: Path) -> None:
     runs = []
     for name in ("a", "b"):
         d = tmp_path / name
-        assert cvmpc(["collect", str(d), "--episodes", "1", "--workers", "1", "--seed", "5", "--time-limit", "1.5"]) == 0
+        args = ["collect", str(d), "--episodes", "1", "--workers", "1", "--seed", "5", "--time-limit", "1.5"]
+        assert cvmpc(args) == 0
         runs.append(tray_states(read_bag(next(d.glob("*.mcap"))))[1])
     assert runs[0].shape == runs[1].shape and np.array_equal(runs[0], runs[1])

@@ -9,6 +9,7 @@ per goal. Then it reads the bags back and prints a line per goal and writes a PN
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import signal
@@ -55,7 +56,11 @@ def summarize_bag(path: Path) -> dict[str, Any]:
     from cvmpc_ros.bags.reader import read_bag
 
     c = read_bag(path, salvage=True)
-    goal = np.array(eval(c.metadata.get("cvmpc_episode", {}).get("goal", "[nan, nan, nan]")), dtype=float)  # noqa: S307
+    goal_s = c.metadata.get("cvmpc_episode", {}).get("goal", "")
+    try:
+        goal = np.array(json.loads(goal_s), dtype=float).reshape(3)
+    except (ValueError, TypeError):
+        goal = np.full(3, np.nan)
     poses = [m.decode() for m in c.topic("/sim/tray_pose")]
     t = np.array([(m.log_time_ns - c.messages[0].log_time_ns) * 1e-9 for m in c.topic("/sim/tray_pose")])
     p = np.array([[x.pose.position.x, x.pose.position.y, x.pose.position.z] for x in poses])
@@ -69,7 +74,8 @@ def summarize_bag(path: Path) -> dict[str, Any]:
     reached_idx = np.nonzero(dist < 0.02)[0]
     slipped = bool(slip.size and slip.max() > 0.02)
     reached = bool(reached_idx.size) and not slipped
-    return {"bag": path.name, "goal": goal, "reached": reached, "slip_mm": float(slip.max() * 1e3) if slip.size else 0.0,
+    return {"bag": path.name, "goal": goal, "reached": reached,
+            "slip_mm": float(slip.max() * 1e3) if slip.size else 0.0,
             "time_s": float(t[reached_idx[0]]) if reached else float("nan"),
             "tilt_max_deg": float(tilt.max()) if tilt.size else 0.0, "v_max": float(speed.max()) if speed.size else 0.0,
             "t": t, "tilt": tilt, "dist": dist, "slip": slip, "speed": speed}
@@ -132,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
     procs: dict[str, subprocess.Popen[bytes]] = {}
     try:
         for name, cmd in specs.items():
-            procs[name] = subprocess.Popen(cmd, env=env, stdout=open(out / f"{name}.log", "wb"),  # noqa: SIM115
+            procs[name] = subprocess.Popen(cmd, env=env, stdout=open(out / f"{name}.log", "wb"),
                                            stderr=subprocess.STDOUT)
         demo = [*_exe("demonstrator"), "--ros-args", "-p", f"episodes:={args.goals}", "-p", f"seed:={args.seed}",
                 "-p", f"controller:={args.controller}", "-p", f"time_limit:={args.time_limit}", *common]

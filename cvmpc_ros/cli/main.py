@@ -17,7 +17,10 @@ from cvmpc_ros import __version__
 from cvmpc_ros.errors import CvmpcError
 
 #: Subcommand modules, in the order ``--help`` lists them.
-SUBCOMMANDS = ("demo", "sim", "scene", "eval", "collect", "label", "train", "value_plot", "bag", "bench", "bench_realtime")
+SUBCOMMANDS = (
+    "demo", "sim", "scene", "eval", "collect", "label", "train", "value_plot",
+    "bag", "bench", "bench_realtime",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -10,7 +10,7 @@ from typing import Any
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "sim",
-        help="short headless waiter simulation (the README's main job)",
+        help="the same waiter run in-process (lockstep simulator, no ROS)",
         description=(
             "Build the MuJoCo waiter scene for OBJECT, drive the Panda with CONTROLLER to a few "
             "random goals in the lockstep simulator (1 kHz physics, 50 Hz MPC), print a line per "
