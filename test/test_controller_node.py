@@ -92,6 +92,20 @@ def test_loop_rejects_goals_brakes_on_stale_states_and_resumes(loop: Any) -> Non
         tk = loop.tick(t, t)
         q, dq = tk.q, tk.dq
     assert loop.status == cn.MOVING and tk.stepped and np.abs(dq).max() > 0.05
+    # real time computes one period ahead: a command computed before the states went stale is
+    # invalid and undone (the brake then starts from the last *sent* target)
+    snap = loop.snapshot()
+    ahead = loop.tick(t, t)
+    assert ahead is not None and loop.still_valid(snap, t + 0.02, t + 0.02)
+    assert not loop.still_valid(snap, t + 0.08, t + 0.08)
+    loop.restore(snap)
+    np.testing.assert_array_equal(loop.ctl.q_target, q)
+    np.testing.assert_array_equal(loop.ctl.dq_target, dq)
+    loop.on_joint_state(q, dq, t, t)  # fresh again (the stale check above halted the loop)
+    assert loop.on_goal(np.array([0.5, 0.2, 0.45]), "world") == ""
+    tk = loop.tick(t, t)
+    q, dq = tk.q, tk.dq
+    assert loop.status == cn.MOVING and tk.stepped
     # the states stop (stamps age): brake from the last target to rest within the limits
     dqs, t_last = [dq], t
     for _ in range(40):

@@ -64,6 +64,21 @@ def _cpu_seconds(pid: int) -> float:
         return float("nan")
 
 
+def _machine_busy_seconds() -> float:
+    """CPU seconds all cores have been busy since boot (Linux /proc/stat), NaN if unavailable."""
+    try:
+        v = [int(x) for x in Path("/proc/stat").read_text().splitlines()[0].split()[1:]]
+        idle = v[3] + (v[4] if len(v) > 4 else 0)
+        return (sum(v[:8]) - idle) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
+def _self_cpu_seconds() -> float:
+    t = os.times()
+    return t.user + t.system
+
+
 def _stop(proc: subprocess.Popen[bytes]) -> None:
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
@@ -166,6 +181,8 @@ def run(args: argparse.Namespace) -> int:
         prev = np.array([0.5, 0.0, 0.45])  # [m] the tray at the 'center' start
         goals: list[list[float]] = []
         cpu0 = {n: _cpu_seconds(p.pid) for n, p in procs.items()}
+        cpu0["bench"] = _self_cpu_seconds()
+        busy0 = _machine_busy_seconds()
         t0 = time.perf_counter()
         i0 = len(arrivals)
         n_diag0 = len(diags)
@@ -183,8 +200,17 @@ def run(args: argparse.Namespace) -> int:
             ex.spin_once(timeout_sec=0.005)
         wall = time.perf_counter() - t0
         cpu = {n: (_cpu_seconds(p.pid) - cpu0[n]) / wall for n, p in procs.items()}
+        cpu["bench"] = (_self_cpu_seconds() - cpu0["bench"]) / wall
+        cpu["other_processes"] = max((_machine_busy_seconds() - busy0) / wall - sum(cpu.values()), 0.0)
         arr = np.array(arrivals[i0:])
         stats = period_stats(arr)
+        windows = []
+        for w0 in np.arange(0.0, wall, 10.0):
+            sel = arr[(arr >= t0 + w0) & (arr < t0 + w0 + 10.0)]
+            if sel.size > 2:
+                ws_ = period_stats(sel)
+                windows.append({"from_s": float(w0), "p95_ms": ws_["p95_ms"], "max_ms": ws_["max_ms"],
+                                "share_over_limit": ws_["share_over_limit"]})
         d_run = diags[n_diag0:]
         last = d_run[-1] if d_run else {}
         statuses = [d.get("status", "") for d in d_run]
@@ -200,7 +226,11 @@ def run(args: argparse.Namespace) -> int:
             "controller_loop_rate_hz": float(last.get("loop_rate_hz", "nan")),
             "joint_state_age_ms_max": max((float(d.get("state_age_ms_max", "nan")) for d in d_run), default=math.nan),
             "statuses_seen": sorted(set(statuses)),
+            "windows_10s": windows,
             "stale_halts": int(last.get("stale_halts", "0")),
+            "reanchors": int(last.get("reanchors", "0")),
+            "tracking_error_rad_max": max((float(d.get("tracking_error_rad_max", "nan")) for d in d_run),
+                                          default=math.nan),
             "max_slip_mm": float(max(slips) * 1e3) if slips else float("nan"),
             "cpu_share": cpu,
             "cpu_count": os.cpu_count(),
@@ -218,16 +248,19 @@ def run(args: argparse.Namespace) -> int:
               f"p95 {result['controller_step_ms_p95']:.2f} ms; statuses {', '.join(result['statuses_seen'])}; "
               f"stale halts {result['stale_halts']} (max joint-state age "
               f"{result['joint_state_age_ms_max']:.0f} ms); max slip {result['max_slip_mm']:.2f} mm")
-        print(f"  CPU: sim_bridge {cpu['sim_bridge'] * 100:.0f} %, controller {cpu['controller'] * 100:.0f} % of one "
-              f"core; {os.cpu_count()} cores, load average {load_before[0]:.2f} before, "
-              f"{result['loadavg_after'][0]:.2f} after")
+        print(f"  controller re-anchored to the measured state {result['reanchors']} times (max |q - q_target| "
+              f"{result['tracking_error_rad_max']:.3f} rad)")
+        print("  p95 per 10 s: " + ", ".join(f"{w['p95_ms']:.1f}" for w in windows) + " ms")
+        print(f"  CPU [cores]: sim_bridge {cpu['sim_bridge']:.2f}, controller {cpu['controller']:.2f}, "
+              f"bench {cpu['bench']:.2f}, other processes {cpu['other_processes']:.2f} of {os.cpu_count()}; "
+              f"load average {load_before[0]:.2f} before, {result['loadavg_after'][0]:.2f} after")
         if args.json is not None:
             args.json.parent.mkdir(parents=True, exist_ok=True)
             args.json.write_text(json.dumps(result, indent=2) + "\n")
             print(f"wrote {args.json}")
         return 0
     finally:
-        for p in procs.values():
+        for p in reversed(list(procs.values())):  # the controller first: no stale halt at the end
             _stop(p)
         for f in files.values():
             f.close()

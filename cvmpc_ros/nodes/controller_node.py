@@ -7,8 +7,11 @@ commanded (q, dq, ddq), world frame) and ``/diagnostics`` (about 1 Hz and on eve
 
 Two ways of being driven (parameter ``sync``):
 
-* real time (default): a steady-clock timer runs one control step every 1/``rate`` s from the
-  newest joint state;
+* real time (default): a steady-clock timer ticks every 1/``rate`` s. Each tick publishes the
+  command computed in the previous tick and then computes the next one from the newest joint state,
+  so the commands leave on the timer's grid whatever the step's duration (one period of latency on
+  the measured state; the MPC runs from its own target anyway). A command computed ahead is dropped
+  (undone) if the states went stale or the loop was halted or disabled meanwhile;
 * sync (lockstep with ``sim_bridge`` in sync mode): one control step per joint state with a new
   stamp, no timer, so that slow steps still give exact experiments. While there is nothing to do
   (no goal, disabled or halted, and the target at rest) states are not answered, and the
@@ -145,6 +148,8 @@ class _Stats:
     stale_halts: int = 0
     bad_states: int = 0
     state_age_ms: deque[float] = field(default_factory=lambda: deque(maxlen=100))
+    tracking_dev: deque[float] = field(default_factory=lambda: deque(maxlen=100))  #: [rad] max |q - q_target|
+    reanchors: int = 0
 
 
 class ControlLoop:
@@ -177,6 +182,7 @@ class ControlLoop:
         self.last_answered: float | None = None  #: sync: stamp of the last answered state
         self.dist: float = math.nan
         self._anchor_checked: float | None = None  #: t_recv of the last state compared with the target
+        self.epoch = 0  #: incremented by every halt and disable (invalidates commands computed ahead)
         self.stats = _Stats()
 
     # ------------------------------------------------------------ status
@@ -187,7 +193,24 @@ class ControlLoop:
     def _set_motion(self, motion: str, reason: str) -> None:
         if motion != self.motion:
             self.rejected_flag = False
+            if motion in (HALTED_STALE, HALTED_LIMIT):
+                self.epoch += 1
         self.motion, self.reason = motion, reason
+
+    # ------------------------------------------------------------ computing one period ahead
+    def snapshot(self) -> tuple[int, Any, Any, np.ndarray, Any]:
+        """What a step changes in the command stream (target, safety filter memory), to undo an unsent one."""
+        ctl = self.ctl
+        return (self.epoch, None if ctl.q_target is None else ctl.q_target.copy(),
+                None if ctl.dq_target is None else ctl.dq_target.copy(), ctl.safety.ddq_prev.copy(), ctl.safety.last)
+
+    def still_valid(self, snap: tuple[int, Any, Any, np.ndarray, Any], now: float, t_steady: float) -> bool:
+        """Whether a command computed after ``snap`` may still be sent: fresh states, no halt or disable since."""
+        return not self.check(now, t_steady) and snap[0] == self.epoch
+
+    def restore(self, snap: tuple[int, Any, Any, np.ndarray, Any]) -> None:
+        """Undo the target update of a computed command that is not sent."""
+        _, self.ctl.q_target, self.ctl.dq_target, self.ctl.safety.ddq_prev, self.ctl.safety.last = snap
 
     @property
     def halted(self) -> bool:
@@ -239,6 +262,7 @@ class ControlLoop:
     def set_enabled(self, on: bool) -> str:
         self.enabled = bool(on)
         if not on:
+            self.epoch += 1
             self.goal = self.new_goal = None
             if not self.halted:
                 self._set_motion(IDLE, "disabled through ~/enable")
@@ -322,6 +346,10 @@ class ControlLoop:
             if self.motion == IDLE:
                 self.reason = "waiting for a goal" if self.enabled else "disabled through ~/enable"
             return self._brake(anchor=s)
+        assert ctl.q_target is not None
+        dev = float(np.max(np.abs(s.q - ctl.q_target)))
+        self.stats.tracking_dev.append(dev)
+        self.stats.reanchors += dev > ctl.spec.rollout.reanchor_tolerance  # the step restarts from s
         try:
             res = ctl.step(s.q, s.dq)
         except (CvmpcError, RuntimeError, ValueError) as exc:
@@ -431,6 +459,8 @@ class ControlLoop:
             "goals_rejected": self.stats.goals_rejected,
             "stale_halts": self.stats.stale_halts,
             "invalid_joint_states": self.stats.bad_states,
+            "tracking_error_rad_max": max(self.stats.tracking_dev, default=0.0),
+            "reanchors": self.stats.reanchors,
         }
         why = self.last_rejection if status == REJECTED_GOAL else self.reason
         message = f"{status}: {why}" if why else status
@@ -562,6 +592,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             else:
                 self.create_timer(1.0 / self.rate, self.on_timer, clock=self.steady)
             self._last_status = ""
+            self.pending: tuple[Tick, Any] | None = None  #: real time: the next command, computed ahead
             self.get_logger().info(
                 f"controller '{name}' believing '{obj}'{f' mu {mu:g}' if mu > 0 else ''}, "
                 f"{'sync (a step per joint state)' if sync else f'{self.rate:g} Hz timer'}, "
@@ -663,7 +694,29 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             return response
 
         def on_timer(self) -> None:
-            self.control()
+            """Real time: publish the command computed in the previous tick (fixed output timing,
+            whatever the step's duration), then compute the next one. A computed command is sent
+            only if the states are still fresh and nothing halted or disabled the loop since;
+            otherwise it is undone and the loop's answer (a brake) goes out at once."""
+            now, ts = self.t_now(), self.t_steady()
+            try:
+                pending, self.pending = self.pending, None
+                if pending is not None and self.loop.still_valid(pending[1], now, ts):
+                    self.publish(pending[0])
+                else:
+                    if pending is not None:
+                        self.loop.restore(pending[1])
+                    tk = self.loop.tick(now, ts)
+                    if tk is not None:
+                        self.publish(tk)
+                snap = self.loop.snapshot()
+                tk = self.loop.tick(now, ts)
+                self.pending = None if tk is None else (tk, snap)
+            except Exception as exc:  # keep the node alive: no command this period (the robot brakes)
+                self.pending = None
+                self.get_logger().error(f"control step failed, nothing published: {exc!r}",
+                                        throttle_duration_sec=1.0)
+            self.status_changed()
 
         def on_watchdog(self) -> None:
             self.loop.check(self.t_now(), self.t_steady())
