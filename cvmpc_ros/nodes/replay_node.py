@@ -133,6 +133,11 @@ def _run(args: argparse.Namespace, ros_argv: list[str]) -> int:
         log.info(f"played {len(messages)} messages{f' x {n_loops}' if n_loops > 1 else ''}")
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # rclpy's SIGINT handler shuts the context down; a publish in flight then fails with
+        # "publisher's context is invalid". That is the interrupt, not an error.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
