@@ -182,6 +182,7 @@ class ControlLoop:
         self.last_answered: float | None = None  #: sync: stamp of the last answered state
         self.dist: float = math.nan
         self._anchor_checked: float | None = None  #: t_recv of the last state compared with the target
+        self.sent: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=5)  #: the last sent (q, dq) targets
         self.epoch = 0  #: incremented by every halt and disable (invalidates commands computed ahead)
         self.stats = _Stats()
 
@@ -346,12 +347,14 @@ class ControlLoop:
             if self.motion == IDLE:
                 self.reason = "waiting for a goal" if self.enabled else "disabled through ~/enable"
             return self._brake(anchor=s)
-        assert ctl.q_target is not None
-        dev = float(np.max(np.abs(s.q - ctl.q_target)))
+        dev = self.tracking_error(s)
         self.stats.tracking_dev.append(dev)
-        self.stats.reanchors += dev > ctl.spec.rollout.reanchor_tolerance  # the step restarts from s
+        tracking = dev <= ctl.spec.rollout.reanchor_tolerance
+        self.stats.reanchors += not tracking
         try:
-            res = ctl.step(s.q, s.dq)
+            # tracking: the step runs from its own target (the measured state lags it by the loop's
+            # latency); otherwise it re-anchors to the measured state
+            res = ctl.step(ctl.q_target, ctl.dq_target) if tracking else ctl.step(s.q, s.dq)
         except (CvmpcError, RuntimeError, ValueError) as exc:
             self.goal = None
             self._set_motion(HALTED_LIMIT, f"controller step failed: {exc}")
@@ -398,7 +401,7 @@ class ControlLoop:
         assert q_t is not None and dq_t is not None
         # compare each state once: a state that stopped coming says nothing about the braking target
         if anchor.t_recv != self._anchor_checked and \
-                np.max(np.abs(anchor.q - q_t)) > ctl.spec.rollout.reanchor_tolerance:
+                self.tracking_error(anchor) > ctl.spec.rollout.reanchor_tolerance:
             q_t, dq_t = anchor.q.copy(), anchor.dq.copy()
         self._anchor_checked = anchor.t_recv
         if not np.any(dq_t != 0.0):
@@ -420,8 +423,21 @@ class ControlLoop:
         return Tick(q=q, dq=dq, ddq=ddq, p=st.p.numpy(), R=st.R.numpy(), v=st.v.numpy(), w=st.w.numpy(),
                     a=st.a.numpy(), alpha=st.alpha.numpy(), stepped=stepped, step_ms=step_ms)
 
-    def published(self, t_steady: float) -> None:
-        """Record a published command (loop-rate statistics; sync: now awaiting the next state)."""
+    def tracking_error(self, s: _State) -> float:
+        """[rad] max |q_meas - q_target| against the closest of the last few *sent* targets (and the
+        current one): a measured state reflects a command sent one or two periods ago, so comparing
+        it with the newest target would mistake the loop's latency for a tracking error."""
+        cands = [q for q, _ in self.sent]
+        if self.ctl.q_target is not None:
+            cands.append(self.ctl.q_target)
+        if not cands:
+            return 0.0
+        return float(min(np.max(np.abs(s.q - q)) for q in cands))
+
+    def published(self, t_steady: float, tick: Tick | None = None) -> None:
+        """Record a published command (loop-rate statistics, sent targets; sync: now awaiting the next state)."""
+        if tick is not None:
+            self.sent.append((tick.q, tick.dq))
         self.stats.commands += 1
         self.stats.publish_t.append(t_steady)
         if self.cfg.sync:
@@ -623,7 +639,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             stamp = sec_to_time(max(now.nanoseconds * 1e-9, 0.0))
             self.pub_cmd.publish(to_joint_trajectory(tk.q, tk.dq, tk.ddq, self.names, stamp=stamp,
                                                      time_from_start=1.0 / self.rate))
-            self.loop.published(self.t_steady())
+            self.loop.published(self.t_steady(), tk)
             wf = self.world_frame
             self.pub_pose.publish(to_pose_stamped(tk.p, rotation_to_quat_wxyz(tk.R), wf, stamp))
             self.pub_twist.publish(to_twist_stamped(tk.v, tk.w, wf, stamp))
