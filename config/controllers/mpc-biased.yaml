@@ -14,7 +14,7 @@ mppi:
   null_act_frac: 0.01
   num_best_keep: 1
 rollout: {dt: 0.02, n_uniform: 10, dt_max: 0.1}
-goal: {weight: 100.0, terminal_weight: 300.0, level_weight: 200.0, level_radius: 0.1, rest_weight: 50.0}
+goal: {weight: 100.0, terminal_weight: 300.0, level_weight: 2000.0, level_radius: 0.1, rest_weight: 50.0}
 joint_limits: {weight: 1000.0, position_margin: 0.1, velocity_fraction: 0.9}
 stop: {weight: 100.0, acceleration_fraction: 0.5}
 manipulability: {weight: 30.0, threshold: 0.04}
