@@ -182,6 +182,7 @@ class ControlLoop:
         self.last_answered: float | None = None  #: sync: stamp of the last answered state
         self.dist: float = math.nan
         self._anchor_checked: float | None = None  #: t_recv of the last state compared with the target
+        self._last_tick: Tick | None = None  #: the last computed tray state (reused while holding still)
         self.sent: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=5)  #: the last sent (q, dq) targets
         self.epoch = 0  #: incremented by every halt and disable (invalidates commands computed ahead)
         self.stats = _Stats()
@@ -417,11 +418,17 @@ class ControlLoop:
         return self._tick(cmd_q, cmd_dq, cmd_ddq, stepped=False)
 
     def _tick(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, stepped: bool, step_ms: float = 0.0) -> Tick:
+        last = self._last_tick
+        if last is not None and np.array_equal(q, last.q) and np.array_equal(dq, last.dq) \
+                and np.array_equal(ddq, last.ddq):  # holding still: the same tray state
+            return Tick(q=q, dq=dq, ddq=ddq, p=last.p, R=last.R, v=last.v, w=last.w, a=last.a, alpha=last.alpha,
+                        stepped=stepped, step_ms=step_ms)
         torch = self._torch
         st = self.kin(torch.from_numpy(np.ascontiguousarray(q)), torch.from_numpy(np.ascontiguousarray(dq)),
                       torch.from_numpy(np.ascontiguousarray(ddq)))
-        return Tick(q=q, dq=dq, ddq=ddq, p=st.p.numpy(), R=st.R.numpy(), v=st.v.numpy(), w=st.w.numpy(),
-                    a=st.a.numpy(), alpha=st.alpha.numpy(), stepped=stepped, step_ms=step_ms)
+        self._last_tick = Tick(q=q, dq=dq, ddq=ddq, p=st.p.numpy(), R=st.R.numpy(), v=st.v.numpy(), w=st.w.numpy(),
+                               a=st.a.numpy(), alpha=st.alpha.numpy(), stepped=stepped, step_ms=step_ms)
+        return self._last_tick
 
     def tracking_error(self, s: _State) -> float:
         """[rad] max |q_meas - q_target| against the closest of the last few *sent* targets (and the
