@@ -22,10 +22,11 @@ posture: {weight: 0.02}
 tray_velocity: {limit_weight: 1000.0, linear_limit: 1.2, angular_limit: 2.0}
 value_ensemble:
   model: ""                 # '' = the shipped default (config/models/); a path overrides
-  obs: rot                  # the observation set this controller expects; a model on another is refused
+  obs: vel_acc_rot          # the observation set this controller expects; a model on another is refused
   kind: cost_ensemble
   members: 80               # K: the first K members of the model
   lam: 1.0                # lambda, the pessimism temperature (paper: 20)
   pessimism: isp
-  weight: 1000.0
-  stride: 1
+  weight: 100.0
+  stride: 2                 # V at every 2nd horizon step (x 2): halves the ensemble cost, for 50 Hz on 2 CPU cores
+  chunk: 128                # states per batched ensemble pass (fastest on this CPU)

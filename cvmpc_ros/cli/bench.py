@@ -28,10 +28,10 @@ def register(sub: Any) -> None:
     )
     p.add_argument("--json", type=Path, default=None, help="write every printed figure here")
     p.add_argument("--steps", type=int, default=100, help="MPC steps timed per controller")
-    p.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    p.add_argument("--threads", type=int, default=2, help="torch intra-op threads (default 2: this machine's cores)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--only", nargs="*", default=None,
-                   choices=("kinematics", "physics", "tracking", "mpc_step", "optimizer"),
+                   choices=("kinematics", "physics", "tracking", "mpc_step", "optimizer", "ensemble"),
                    help="run only these sections")
     p.set_defaults(func=run)
 
@@ -100,11 +100,57 @@ def bench_mpc_steps(device: str, steps: int) -> dict[str, Any]:
     return out
 
 
+def bench_matmul(n: int = 2048, repeats: int = 10) -> dict[str, Any]:
+    """This machine's float32 GEMM throughput (the roofline the ensemble is compared with)."""
+    import torch
+
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(2):
+        a @ b
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        a @ b
+        ts.append(time.perf_counter() - t0)
+    sec = float(np.median(ts))
+    return {"n": n, "ms": sec * 1e3, "gflops": 2 * n**3 / sec / 1e9}
+
+
+def bench_ensemble(device: str, repeats: int = 30) -> dict[str, Any]:
+    """The shipped value ensemble over as many states as the 'cvmpc' controller queries per step."""
+    import torch
+
+    from cvmpc_ros.control.factory import resolve_model
+    from cvmpc_ros.control.spec import load_controller_spec
+    from cvmpc_ros.learning.model_io import load_model
+    from cvmpc_ros.learning.observations import obs_dim
+
+    spec = load_controller_spec("cvmpc")
+    ve = spec.value_ensemble
+    assert ve is not None
+    loaded = load_model(resolve_model(ve.model, ve.kind), device=device)
+    m = loaded.model
+    n_states = spec.mppi.num_particles * len(range(0, spec.mppi.horizon, ve.stride))
+    x = torch.randn(n_states, obs_dim(loaded.obs_set), device=device)
+    for _ in range(3):
+        m.evaluate(x, chunk=ve.chunk)
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        m.evaluate(x, chunk=ve.chunk)
+        if device.startswith("cuda"):
+            torch.cuda.synchronize()
+        ts.append(time.perf_counter() - t0)
+    sec = float(np.median(ts))
+    return {"K": m.K, "hidden": list(m.hidden), "obs_set": loaded.obs_set, "states": n_states, "chunk": ve.chunk,
+            "ms": sec * 1e3, "gflops": m.flops_per_state() * n_states / sec / 1e9, "device": device}
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(args.threads)
-    want = set(args.only or ("kinematics", "physics", "tracking", "mpc_step", "optimizer"))
+    want = set(args.only or ("kinematics", "physics", "tracking", "mpc_step", "optimizer", "ensemble"))
     res: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
                                        "torch": torch.__version__, "threads": args.threads}}
     if "kinematics" in want:
@@ -134,6 +180,17 @@ def run(args: argparse.Namespace) -> int:
         ob = bench_optimizer_overhead(N=200, H=20, nu=7, device=args.device)
         res["optimizer"] = ob
         print(f"optimizer   overhead (N 200, H 20, trivial cost) {ob['overhead_ms']:.2f} ms / step")
+    if "ensemble" in want:
+        mm = bench_matmul()
+        en = bench_ensemble(args.device)
+        en["matmul_gflops"] = mm["gflops"]
+        en["share_of_matmul"] = en["gflops"] / mm["gflops"]
+        res["matmul"] = mm
+        res["ensemble"] = en
+        print(f"matmul      float32 {mm['n']}x{mm['n']}: {mm['gflops']:.0f} GFLOP/s")
+        print(f"ensemble    K {en['K']} {en['hidden']} on {en['states']} '{en['obs_set']}' states (chunks of "
+              f"{en['chunk']}): {en['ms']:.1f} ms = {en['gflops']:.1f} GFLOP/s, {100 * en['share_of_matmul']:.0f} % "
+              f"of this machine's matmul")
     if "mpc_step" in want:
         ms = bench_mpc_steps(args.device, args.steps)
         res["mpc_step"] = ms

@@ -16,7 +16,7 @@ from cvmpc_ros.paths import config_dir
 from cvmpc_ros.robot.model import PandaModel, build_panda_model
 
 #: The shipped default models, by kind, relative to the config directory.
-DEFAULT_MODELS = {"value_ensemble": "models/cvmpc_cube_rot", "cost_ensemble": "models/learned_cost_cube_rot"}
+DEFAULT_MODELS = {"value_ensemble": "models/cvmpc_cube", "cost_ensemble": "models/learned_cost_cube"}
 
 
 def resolve_model(path: str, kind: str) -> Path:

@@ -33,7 +33,7 @@ class ValueEnsembleCostConfig:
     members: int = 0  #: [-] first K members used (0: all of the model's)
     pessimism: str = "isp"  #: 'isp' (paper default) or 'pwp' (ablation)
     gamma: float = 0.0  #: [-] discount of the H-step return (0: the model's training gamma)
-    stride: int = 1  #: [-] query V at every stride-th horizon step (cost of the term / stride)
+    stride: int = 1  #: [-] query V at every stride-th horizon step, weighted by stride (cost / stride)
     chunk: int = 512  #: [-] states per batched ensemble pass (cache-sized chunks are fastest)
     model: str = ""  #: model path ('' = the shipped default)
     obs: str = ""  #: the observation set the controller expects ('' = whatever the model has)
@@ -78,7 +78,9 @@ class ValueEnsembleCost:
         gamma = cfg.gamma if cfg.gamma > 0 else train_gamma
         steps = torch.arange(0, horizon, cfg.stride, device=device)
         self._steps = steps  # (Hs,) the queried horizon steps
-        self._disc = (gamma ** steps.to(dtype)).to(dtype)  # (Hs,)
+        # Each queried step stands for the ``stride`` steps up to the next one (a Riemann sum of
+        # the full return), so the term keeps its scale whatever the stride.
+        self._disc = (cfg.stride * gamma ** steps.to(dtype)).to(dtype)  # (Hs,)
         self._inv_lam = 1.0 / cfg.lam
         self._obs_idx = obs_index(model.obs_set, device)
         self._combine = self._isp if cfg.pessimism == "isp" else self._pwp
