@@ -302,15 +302,18 @@ def test_killed_bridge_halts_and_restart_resumes(graph: Graph) -> None:
     assert d["level"] == "2"
     g.bridge.stdout.close()  # type: ignore[union-attr]
     g.bridge = g.start_bridge()
-    n_tray = len(g.tray)
-    g.spin_until(lambda: len(g.tray) > n_tray + 1, 60.0, "the restarted bridge's idle beacon")
-    p_start = g.tray[-1].copy()
-    g.spin_until(lambda: "new goal" in g.diag[-1]["reason"], 10.0, "'waiting for a new goal'")
+    p_start = g.tray[0].copy()  # the restarted bridge starts where the first one did
+    # fresh states from the new bridge alone do not resume
+    g.spin_until(lambda: "new goal" in g.diag[-1]["reason"], 60.0, "'waiting for a new goal'")
     assert g.diag[-1]["status"] == "halted-stale-state"
-    n_cmd = len(g.cmd_stamps)
+    n_cmd, n_tray = len(g.cmd_stamps), len(g.tray)
     g.send_goal(GOAL_2)
     g.wait_status("moving", 10.0)
-    g.spin_until(lambda: float(np.linalg.norm(g.tray[-1] - p_start)) > 0.05, 30.0, "the tray moving again")
+
+    def moved() -> bool:  # the new bridge's tray, 5 cm from the start
+        return len(g.tray) > n_tray and float(np.linalg.norm(g.tray[-1] - p_start)) > 0.05
+
+    g.spin_until(moved, 30.0, "the tray moving again")
     assert len(g.cmd_stamps) > n_cmd
     print(f"resumed: tray moved {np.linalg.norm(g.tray[-1] - p_start) * 1e3:.0f} mm toward {GOAL_2}")
 

@@ -25,7 +25,9 @@ Status codes (diagnostics ``message`` and value ``status``), in the spirit of Mo
   controller keeps controlling);
 * ``halted-stale-state`` — the joint states are stale (older than ``stale_timeout`` by their
   stamps against the node clock, none received for ``receive_timeout`` of steady time — the
-  simulation clock stops with a dead bridge —, a configured joint missing, or non-finite values):
+  simulation clock stops with a dead bridge —, a configured joint missing, or non-finite values;
+  in sync mode, where the simulation clock only moves with the commands, no answer to a command
+  within ``receive_timeout``):
   the target is braked to rest from the last commanded target, all joints together (the
   joint-space direction is kept) at ``brake_acceleration_scale`` of the acceleration limits, through
   the safety filter
@@ -64,6 +66,7 @@ Subscribes:
 Publishes:
   joint_command      trajectory_msgs/JointTrajectory  one point (q, dq, ddq) at 'rate' Hz,
                                                 time_from_start 1/rate, stamped with the node clock
+                                                (sync: the answered state's stamp)
   /tray/pose         geometry_msgs/PoseStamped   commanded tray pose, frame 'world'
   /tray/twist        geometry_msgs/TwistStamped  commanded tray velocity [v; w], frame 'world'
   /tray/accel        geometry_msgs/AccelStamped  commanded tray acceleration [a; alpha], frame 'world'
@@ -80,7 +83,8 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/controller.yaml):
   mu                 friction coefficient it believes; <= 0: the object's own (default 0.0)
   rate               [Hz] control rate (default 50)
   sync               step once per joint state with a new stamp instead of a timer (default false)
-  stale_timeout      [s] joint states older than this (stamp vs node clock) are stale (default 0.05)
+  stale_timeout      [s] joint states older than this (stamp vs node clock) are stale (default 0.05;
+                     real time only: in sync mode the simulation clock moves with the commands)
   receive_timeout    [s] steady time without a joint state after which they are stale (default 0.25)
   brake_acceleration_scale  fraction of the acceleration limits for a halt's stop (default 0.25)
   world_frame        frame goals must be in (default 'world')
@@ -284,19 +288,21 @@ class ControlLoop:
             return "no joint state received"
         age = now - s.stamp
         self.stats.state_age_ms.append(age * 1e3)
+        if c.sync:
+            # lockstep: the simulation clock advances only with the commands and restarts with the
+            # bridge, so stamps say nothing about freshness: only an unanswered command can time out
+            # (a republished state has the stamp already answered and is not answered again)
+            if self.awaiting_since is not None and t_steady - self.awaiting_since > c.receive_timeout:
+                return (f"no joint state for {(t_steady - self.awaiting_since) * 1e3:.0f} ms after a command "
+                        f"(receive_timeout {c.receive_timeout * 1e3:.0f} ms)")
+            return ""
         if age > c.stale_timeout:
             return (f"joint state is {age * 1e3:.0f} ms old by its stamp "
                     f"(stale_timeout {c.stale_timeout * 1e3:.0f} ms)")
         if age < -FUTURE_TOLERANCE:
             return (f"joint state stamped {-age:.3f} s ahead of the node clock (clock mismatch: "
                     f"use_sim_time?)")
-        if c.sync:
-            # lockstep: the bridge only publishes in answer to a command (or its idle beacon), so
-            # only an unanswered command can time out
-            if self.awaiting_since is not None and t_steady - self.awaiting_since > c.receive_timeout:
-                return (f"no joint state for {(t_steady - self.awaiting_since) * 1e3:.0f} ms after a command "
-                        f"(receive_timeout {c.receive_timeout * 1e3:.0f} ms)")
-        elif t_steady - s.t_recv > c.receive_timeout:
+        if t_steady - s.t_recv > c.receive_timeout:
             return (f"no joint state for {(t_steady - s.t_recv) * 1e3:.0f} ms "
                     f"(receive_timeout {c.receive_timeout * 1e3:.0f} ms)")
         return ""
@@ -642,8 +648,12 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             # never publish a non-finite value: the loop guarantees it, this asserts it
             for x in (tk.q, tk.dq, tk.ddq, tk.p, tk.R, tk.v, tk.w, tk.a, tk.alpha):
                 assert np.all(np.isfinite(x)), "non-finite command"
-            now = self.get_clock().now()
-            stamp = sec_to_time(max(now.nanoseconds * 1e-9, 0.0))
+            t = max(self.t_now(), 0.0)
+            if self.loop.cfg.sync and self.loop.latest is not None:
+                # lockstep: the command answers the newest state, at its simulation time (the /clock
+                # message of that step may not have been processed yet)
+                t = self.loop.latest.stamp
+            stamp = sec_to_time(max(t, 0.0))
             self.pub_cmd.publish(to_joint_trajectory(tk.q, tk.dq, tk.ddq, self.names, stamp=stamp,
                                                      time_from_start=1.0 / self.rate))
             self.loop.published(self.t_steady(), tk)
