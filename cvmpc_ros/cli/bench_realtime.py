@@ -258,6 +258,8 @@ def run(args: argparse.Namespace) -> int:
             args.json.parent.mkdir(parents=True, exist_ok=True)
             args.json.write_text(json.dumps(result, indent=2) + "\n")
             print(f"wrote {args.json}")
+        for path in logs.values():  # kept only when something failed
+            path.unlink(missing_ok=True)
         return 0
     finally:
         for p in reversed(list(procs.values())):  # the controller first: no stale halt at the end
