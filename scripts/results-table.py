@@ -16,7 +16,7 @@ for name in ORDER:
     r = json.loads(f.read_text())
     m = r["metrics"]
 
-    def ms(k: str) -> str:
+    def ms(k: str, m: dict = m) -> str:  # type: ignore[type-arg]
         return f"{m[k]['mean']:.2f} ± {m[k]['sem']:.2f}"
 
     fails = ", ".join(f"{k} {v}" for k, v in r["failures"].items()) or "-"
