@@ -38,6 +38,8 @@ class ValueEnsembleCostConfig:
     model: str = ""  #: model path ('' = the shipped default)
     obs: str = ""  #: the observation set the controller expects ('' = whatever the model has)
     kind: str = "value_ensemble"  #: the model kind: 'value_ensemble' or 'cost_ensemble'
+    threads: int = 0  #: [-] torch threads for the ensemble pass only (0: the process's setting).
+    #: The MPC's many small kernels run fastest on 1 thread, the ensemble's matmuls on 2.
 
 
 class ValueEnsembleCost:
@@ -84,6 +86,7 @@ class ValueEnsembleCost:
         self._inv_lam = 1.0 / cfg.lam
         self._obs_idx = obs_index(model.obs_set, device)
         self._combine = self._isp if cfg.pessimism == "isp" else self._pwp
+        self._evaluate = self._evaluate_threads if cfg.threads > 0 else self._evaluate_plain
         self.obs_set = model.obs_set
         self.horizon = horizon
 
@@ -94,8 +97,19 @@ class ValueEnsembleCost:
         # The observation sets use R (row-major), v and a; build just the features we need.
         x = torch.cat([t.p[:, s], t.R[:, s].flatten(-2), t.v[:, s], t.w[:, s], t.a[:, s], t.alpha[:, s]], dim=-1)
         obs = x.index_select(-1, self._obs_idx)
-        v = self.model.evaluate(obs, chunk=self.cfg.chunk)  # (K_model, N, Hs)
+        v = self._evaluate(obs)  # (K_model, N, Hs)
         return v if self._full else v.index_select(0, self._members)
+
+    def _evaluate_plain(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.model.evaluate(obs, chunk=self.cfg.chunk)
+
+    def _evaluate_threads(self, obs: torch.Tensor) -> torch.Tensor:
+        before = torch.get_num_threads()
+        torch.set_num_threads(self.cfg.threads)
+        try:
+            return self.model.evaluate(obs, chunk=self.cfg.chunk)
+        finally:
+            torch.set_num_threads(before)
 
     def _isp(self, v: torch.Tensor) -> torch.Tensor:
         G = (v * self._disc).sum(-1)  # (K, N)
