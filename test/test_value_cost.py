@@ -20,7 +20,11 @@ from cvmpc_ros.learning.model_io import save_model
 
 @pytest.fixture
 def model_dir(tmp_path: Path) -> Path:
-    m = ValueEnsemble(9, 6, (8, 8), obs_set="rot", seed=3)
+    """A small model on the observation set the shipped cvmpc controllers expect."""
+    obs = load_controller_spec("cvmpc").value_ensemble.obs  # type: ignore[union-attr]
+    from cvmpc_ros.learning.observations import obs_dim
+
+    m = ValueEnsemble(obs_dim(obs), 6, (8, 8), obs_set=obs, seed=3)
     save_model(tmp_path / "m", m, kind="value_ensemble", gamma=0.9)
     return tmp_path / "m"
 
