@@ -28,6 +28,5 @@ value_ensemble:
   lam: 20.0                # lambda, the pessimism temperature (paper: 20)
   pessimism: pwp
   weight: 100.0
-  stride: 2                 # V at every 2nd horizon step (x 2): halves the ensemble cost, for 50 Hz on 2 CPU cores
+  stride: 4                 # V at every 4th horizon step (x 4): a quarter of the ensemble cost, for 50 Hz on 2 CPU cores
   chunk: 128                # states per batched ensemble pass (fastest on this CPU)
-  threads: 2                # torch threads for the ensemble pass (the rest of the MPC: 1)
