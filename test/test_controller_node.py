@@ -64,7 +64,7 @@ def test_help_exits_zero_and_lists_interfaces() -> None:
 @pytest.fixture(scope="module")
 def loop() -> Any:
     from cvmpc_ros.control.factory import make_controller
-    from cvmpc_ros.nodes.controller_node import ControlLoop, LoopConfig
+    from cvmpc_ros.control.loop import ControlLoop, LoopConfig
 
     return ControlLoop(make_controller("mpc-goal", "cube"), LoopConfig())
 

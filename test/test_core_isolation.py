@@ -11,6 +11,7 @@ CORE_MODULES = [
     "cvmpc_ros.objects",
     "cvmpc_ros.cli.main",
     "cvmpc_ros.control.factory",
+    "cvmpc_ros.control.loop",
     "cvmpc_ros.control.costs.value_ensemble",
     "cvmpc_ros.learning.training",
     "cvmpc_ros.learning.model_io",
