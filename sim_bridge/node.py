@@ -42,6 +42,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from cvmpc_ros.nodes.runtime import spin_node
+
 HELP = """\
 The MuJoCo simulation of the Panda robot waiter as a ROS 2 node (node name 'sim_bridge').
 
@@ -92,11 +94,9 @@ def brake_target(q: np.ndarray, dq: np.ndarray, a_max: np.ndarray, period: float
 
 
 def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
-    import rclpy
     from geometry_msgs.msg import PoseStamped
     from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
     from rclpy.clock import Clock, ClockType
-    from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock as ClockMsg
@@ -253,21 +253,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             self.get_logger().info(response.message)
             return response
 
-    rclpy.init(args=ros_argv)
-    node: Node | None = None
-    try:
-        node = SimBridge()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except CvmpcError as exc:
-        print(f"sim_bridge: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node("sim_bridge", SimBridge, ros_argv)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -65,6 +65,7 @@ from cvmpc_ros.control.loop import (  # noqa: F401 - re-exported for the node's 
     LoopConfig,
     Tick,
 )
+from cvmpc_ros.nodes.runtime import spin_node
 
 HELP = """\
 A named waiter controller as a ROS 2 node (node name 'controller').
@@ -133,13 +134,11 @@ def _warm_up(ctl: Any, steps: int = 3) -> None:
 
 
 def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
-    import rclpy
     import torch
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
     from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
     from rclpy.clock import Clock, ClockType
-    from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
     from sensor_msgs.msg import JointState
@@ -372,21 +371,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 f"{self.get_name()}: waiter controller", level, message, values,
                 stamp=sec_to_time(max(self.t_now(), 0.0)), hardware_id="panda"))
 
-    rclpy.init(args=ros_argv)
-    node: Node | None = None
-    try:
-        node = ControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except CvmpcError as exc:
-        print(f"controller: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node("controller", ControllerNode, ros_argv)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

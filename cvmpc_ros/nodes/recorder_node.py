@@ -55,6 +55,7 @@ from pathlib import Path
 from typing import Any
 
 from cvmpc_ros.bags.format import EVENT_SLIP, EVENT_START, EVENT_STOP, EVENT_TOPIC, TOPICS
+from cvmpc_ros.nodes.runtime import spin_node
 
 #: The episode metadata fields the recorder takes from its ``metadata.<field>`` parameters.
 METADATA_FIELDS = ("object", "seed", "start", "goal", "source", "controller")
@@ -173,10 +174,8 @@ def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
 
 
 def _run_node(ros_argv: list[str]) -> int:
-    import rclpy
     from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
     from rclpy.clock import Clock, ClockType
-    from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rclpy.serialization import serialize_message
@@ -326,22 +325,7 @@ def _run_node(ros_argv: list[str]) -> int:
             if self.writer is not None:
                 self.stop_episode()
 
-    rclpy.init(args=ros_argv)
-    node: Recorder | None = None
-    try:
-        node = Recorder()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except CvmpcError as exc:
-        print(f"recorder: {exc}", file=sys.stderr)
-        return 1
-    finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return spin_node("recorder", Recorder, ros_argv, on_exit=lambda n: n.shutdown())
 
 
 def main(argv: Sequence[str] | None = None) -> int:
