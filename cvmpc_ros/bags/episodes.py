@@ -7,9 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from cvmpc_ros.bags.format import EVENT_SLIP, EVENT_TOPIC, TRAY_TOPICS
-from cvmpc_ros.bags.messages import quat_wxyz_to_rotation
 from cvmpc_ros.bags.reader import BagContents
 from cvmpc_ros.bags.writer import BagError
+from cvmpc_ros.rotations import quat_wxyz_to_rotation
 
 
 @dataclass(frozen=True)

@@ -52,8 +52,8 @@ def _exe(name: str) -> list[str]:
 
 def summarize_bag(path: Path) -> dict[str, Any]:
     """Per-goal figures from a recorded episode (ground truth from /sim/*, tray motion from /tray/*)."""
-    from cvmpc_ros.bags.messages import quat_wxyz_to_rotation
     from cvmpc_ros.bags.reader import read_bag
+    from cvmpc_ros.rotations import quat_wxyz_to_rotation
 
     c = read_bag(path, salvage=True)
     goal_s = c.metadata.get("cvmpc_episode", {}).get("goal", "")

@@ -65,6 +65,7 @@ def _episode(job: tuple[int, list[float], float]) -> CollectedEpisode:
     from cvmpc_ros.bags.writer import BagWriter
     from cvmpc_ros.control.factory import make_controller
     from cvmpc_ros.evaluation.episode import StepRecord, run_episode
+    from cvmpc_ros.rotations import rotation_to_quat_wxyz
 
     i, goal, mu = job
     cfg: CollectConfig = _W["cfg"]  # type: ignore[assignment]
@@ -96,7 +97,7 @@ def _episode(job: tuple[int, list[float], float]) -> CollectedEpisode:
             t = base + round(res.time * 1e9)
             put("/joint_command", M.joint_command(t_cmd, names, c.q, c.dq, c.ddq, dt), t_cmd)
             R = st.R.numpy()
-            put("/tray/pose", M.pose_stamped(t_cmd, "world", st.p.numpy(), M.rotation_to_quat_wxyz(R)), t_cmd)
+            put("/tray/pose", M.pose_stamped(t_cmd, "world", st.p.numpy(), rotation_to_quat_wxyz(R)), t_cmd)
             put("/tray/twist", M.twist_stamped(t_cmd, "world", st.v.numpy(), st.w.numpy()), t_cmd)
             put("/tray/accel", M.accel_stamped(t_cmd, "world", st.a.numpy(), st.alpha.numpy()), t_cmd)
             put("/joint_states", M.joint_state(t, names, res.q, res.dq, res.tau), t)

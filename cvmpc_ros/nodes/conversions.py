@@ -25,6 +25,7 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from cvmpc_ros.errors import InputError
+from cvmpc_ros.rotations import rotation_to_quat_wxyz
 
 __all__ = [
     "accel_stamped_to_arrays",
@@ -219,33 +220,6 @@ def pose_stamped_to_arrays(msg: PoseStamped) -> tuple[np.ndarray, np.ndarray, st
     if norm < 1e-9:
         raise InputError("PoseStamped orientation: zero quaternion")
     return p, qv / norm, msg.header.frame_id, time_to_sec(msg.header.stamp)
-
-
-def rotation_to_quat_wxyz(R: Sequence[Sequence[float]] | np.ndarray) -> np.ndarray:
-    """(3, 3) rotation matrix -> (4,) unit quaternion w-x-y-z with w >= 0 (Shepperd's method).
-
-    Raises:
-        InputError: not a finite (3, 3) array.
-    """
-    m = np.asarray(R, dtype=np.float64)
-    if m.shape != (3, 3) or not np.all(np.isfinite(m)):
-        raise InputError(f"rotation matrix: expected a finite (3, 3) array, got shape {m.shape}")
-    tr = float(np.trace(m))
-    i = int(np.argmax([tr, m[0, 0], m[1, 1], m[2, 2]]))
-    if i == 0:
-        s = 2.0 * math.sqrt(max(1.0 + tr, 0.0))
-        q = np.array([0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s])
-    else:
-        a = i - 1
-        b, c = (a + 1) % 3, (a + 2) % 3
-        s = 2.0 * math.sqrt(max(1.0 + m[a, a] - m[b, b] - m[c, c], 0.0))
-        q = np.empty(4)
-        q[0] = (m[c, b] - m[b, c]) / s
-        q[1 + a] = 0.25 * s
-        q[1 + b] = (m[a, b] + m[b, a]) / s
-        q[1 + c] = (m[a, c] + m[c, a]) / s
-    q /= np.linalg.norm(q)
-    return -q if q[0] < 0.0 else q
 
 
 # ---------------------------------------------------------------- TwistStamped / AccelStamped
