@@ -99,3 +99,39 @@ def test_configuration_errors(panda, model_dir: Path, tmp_path: Path) -> None:  
     assert np.all(np.isfinite(r.command.q))
     spec = load_controller_spec("cvmpc")
     assert spec.value_ensemble is not None and dataclasses.replace(spec.value_ensemble).lam == 20.0
+
+
+def test_weight_override(panda, model_dir: Path, tmp_path: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    """``weight`` (``cvmpc eval --weight``) scales the term; it is checked and recorded like lambda."""
+    import json
+
+    from cvmpc_ros.cli.main import main as cvmpc
+
+    spec = load_controller_spec("cvmpc-pwp", weight=250.0, lam=5.0)
+    ve = spec.value_ensemble
+    assert ve is not None and ve.weight == 250.0 and ve.lam == 5.0 and ve.pessimism == "pwp"
+    assert load_controller_spec("cvmpc").value_ensemble.weight == 100.0  # type: ignore[union-attr]
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(ConfigError, match="weight must be > 0"):
+            load_controller_spec("cvmpc", weight=bad)
+    with pytest.raises(ConfigError, match=r"no value ensemble.*weight"):
+        load_controller_spec("mpc-goal", weight=10.0)
+    # the term is linear in the weight
+    traj, H = _traj(panda)
+    m = ValueEnsemble(9, 4, (8, 8), obs_set="rot", seed=1)
+    dev = torch.device("cpu")
+    t1 = ValueEnsembleCost(ValueEnsembleCostConfig(weight=1.0), m, H, 0.9, dev, torch.float32)(traj)
+    t3 = ValueEnsembleCost(ValueEnsembleCostConfig(weight=3.0), m, H, 0.9, dev, torch.float32)(traj)
+    torch.testing.assert_close(t3, 3.0 * t1)
+    # through the CLI: a one-line error, and the override in the JSON
+    assert cvmpc(["eval", "--controller", "mpc-friction", "--episodes", "1", "--weight", "10"]) == 2
+    err = capsys.readouterr().err
+    assert "no value ensemble" in err and "Traceback" not in err
+    assert cvmpc(["eval", "--controller", "cvmpc", "--episodes", "1", "--weight", "0"]) == 2
+    assert "weight must be > 0" in capsys.readouterr().err
+    pytest.importorskip("mujoco")
+    out = tmp_path / "r.json"
+    assert cvmpc(["eval", "--controller", "cvmpc", "--episodes", "1", "--time-limit", "0.1", "--model",
+                  str(model_dir), "--members", "6", "--lam", "5", "--weight", "400", "--json", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["weight"] == 400.0 and r["lam"] == 5.0 and r["members"] == 6

@@ -34,6 +34,9 @@ def register(sub: Any) -> None:
     p.add_argument("--model", default=None, help="CV-MPC: model directory (default: the shipped model)")
     p.add_argument("--lam", type=float, default=None, help="CV-MPC: pessimism lambda (paper: 20)")
     p.add_argument("--members", type=int, default=None, help="CV-MPC: use the first K ensemble members")
+    p.add_argument("--weight", type=float, default=None,
+                   help="CV-MPC: weight of the value-ensemble term (> 0; its effective weight is about "
+                        "weight / lambda, so keep weight * lambda fixed to vary only the pessimism)")
     p.add_argument("--workers", type=int, default=1, help="processes to spread episodes over")
     p.add_argument("--device", default="cpu", help="torch device for the MPC (cpu, cuda)")
     p.add_argument("--json", type=Path, default=None, help="write the summary and episodes here")
@@ -64,11 +67,11 @@ def run(args: argparse.Namespace) -> int:
     # Fail fast on a bad name/object/config, before any worker starts.
     obj = load_object(args.object)
     make_controller(args.controller, obj, mu=args.mu, model=args.model, lam=args.lam, members=args.members,
-                    device=args.device)
+                    weight=args.weight, device=args.device)
     cfg = EvalConfig(controller=str(args.controller), object=str(args.object), episodes=args.episodes,
                      seed=args.seed, start=args.start, time_limit=args.time_limit, mu=args.mu,
                      workers=args.workers, device=args.device, model=args.model, lam=args.lam,
-                     members=args.members)
+                     members=args.members, weight=args.weight)
     bar = tqdm(total=args.episodes, desc=f"eval {args.controller}", unit="ep", file=sys.stderr)
     n_ok = 0
 

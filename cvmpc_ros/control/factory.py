@@ -47,17 +47,18 @@ def value_cost(spec: ControllerSpec, device: torch.device, dtype: torch.dtype) -
 
 def make_controller(name: str | Path, obj: str | Path | ObjectSpec | None, *, mu: float | None = None,
                     model: str | None = None, lam: float | None = None, members: int | None = None,
-                    panda: PandaModel | None = None, workspace: Workspace | None = None,
+                    weight: float | None = None, panda: PandaModel | None = None, workspace: Workspace | None = None,
                     device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32) -> WaiterController:
     """The controller ``name`` believing ``obj``'s properties (``mu`` overrides its nominal mu);
-    ``model``/``lam``/``members`` override a CV-MPC controller's model path, lambda and K.
+    ``model``/``lam``/``members``/``weight`` override a CV-MPC controller's model path, lambda, K and
+    value-term weight.
 
     Raises:
         NotFoundError: unknown controller, object or model (lists the available names).
         ConfigError: an invalid controller file or override.
         ModelError: a model of the wrong kind / observation set, or a damaged one.
     """
-    spec = load_controller_spec(name, mu=mu, model=model, lam=lam, members=members)
+    spec = load_controller_spec(name, mu=mu, model=model, lam=lam, members=members, weight=weight)
     o = obj if isinstance(obj, ObjectSpec) or obj is None else load_object(obj)
     dev = torch.device(device)
     return WaiterController(spec, panda or build_panda_model(), o, workspace or load_workspace(),

@@ -76,12 +76,15 @@ def controller_names() -> list[str]:
 
 
 def load_controller_spec(name_or_path: str | Path, *, mu: float | None = None, model: str | None = None,
-                         lam: float | None = None, members: int | None = None) -> ControllerSpec:
+                         lam: float | None = None, members: int | None = None,
+                         weight: float | None = None) -> ControllerSpec:
     """Load ``config/controllers/<name>.yaml`` (or a path).
 
     Args:
         mu: overrides the friction model's nominal mu (the biased demonstrator's belief).
-        model, lam, members: override the value-ensemble term's model path, lambda and K.
+        model, lam, members, weight: override the value-ensemble term's model path, lambda, K and
+            weight (note G_pess ~ mean_i G_i / lambda + log K for a large lambda, so the term's
+            effective weight is about weight / lambda).
 
     Raises:
         NotFoundError: unknown controller (lists the available ones).
@@ -133,19 +136,23 @@ def load_controller_spec(name_or_path: str | Path, *, mu: float | None = None, m
         source=path,
     )
     ve = spec.value_ensemble
-    if ve is not None and (model is not None or lam is not None or members is not None):
+    overrides = model is not None or lam is not None or members is not None or weight is not None
+    if ve is not None and overrides:
         ve = dataclasses.replace(ve, model=ve.model if model is None else model,
                                  lam=ve.lam if lam is None else lam,
-                                 members=ve.members if members is None else members)
+                                 members=ve.members if members is None else members,
+                                 weight=ve.weight if weight is None else weight)
         spec = dataclasses.replace(spec, value_ensemble=ve)
     if ve is not None:
+        if not ve.weight > 0:
+            raise ConfigError(f"weight must be > 0, got {ve.weight}", path=path, field="value_ensemble.weight")
         if not ve.lam > 0:
             raise ConfigError(f"lambda must be > 0, got {ve.lam}", path=path, field="value_ensemble.lam")
         if ve.members < 0:
             raise ConfigError(f"K must be >= 0 (0 = all), got {ve.members}", path=path,
                               field="value_ensemble.members")
-    elif model or lam is not None or members is not None:
-        raise ConfigError(f"controller '{path.stem}' has no value ensemble: model/lambda/K do not apply",
+    elif model or lam is not None or members is not None or weight is not None:
+        raise ConfigError(f"controller '{path.stem}' has no value ensemble: model/lambda/K/weight do not apply",
                           path=path, field="value_ensemble")
     if spec.rollout.n_uniform > mppi.horizon:
         raise ConfigError(f"exceeds the horizon {mppi.horizon}", path=path, field="rollout.n_uniform")

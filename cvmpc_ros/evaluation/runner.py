@@ -26,6 +26,7 @@ class EvalConfig:
     model: str | None = None  #: CV-MPC controllers: model path (None: the config's / shipped default)
     lam: float | None = None  #: CV-MPC controllers: pessimism lambda override
     members: int | None = None  #: CV-MPC controllers: K override
+    weight: float | None = None  #: CV-MPC controllers: value-term weight override
 
 
 def episode_goals(cfg: EvalConfig) -> list[np.ndarray]:
@@ -58,7 +59,7 @@ def _init_worker(cfg: EvalConfig, threads: int) -> None:
     obj = load_object(cfg.object)
     _WORKER["obj"] = obj
     _WORKER["ctrl"] = make_controller(cfg.controller, obj, mu=cfg.mu, model=cfg.model, lam=cfg.lam,
-                                      members=cfg.members, device=cfg.device)
+                                      members=cfg.members, weight=cfg.weight, device=cfg.device)
     _WORKER["sim"] = Simulator(obj)
     _WORKER["cfg"] = cfg
 
@@ -99,7 +100,7 @@ def evaluate(cfg: EvalConfig, progress: Callable[[int, EpisodeResult], None] | N
     summary: dict[str, object] = {
         "controller": cfg.controller, "object": cfg.object, "seed": cfg.seed, "start": cfg.start,
         "mu_nominal": cfg.mu, "time_limit_s": cfg.time_limit, "model": cfg.model, "lam": cfg.lam,
-        "members": cfg.members,
+        "members": cfg.members, "weight": cfg.weight,
     }
     summary.update(summarize(episodes))
     summary["episodes"] = [e.to_json() for e in episodes]
