@@ -7,9 +7,12 @@ sim_bridge:
     object: cube                    # object on the tray: a name of config/objects/ or a YAML path
     start: center                   # start configuration of config/panda.yaml: center | left
     sync: false                     # true: lockstep, each joint_command advances one control period
-                                    #   and then the state is published; false: real time (timer)
-    joint_state_rate: 500.0         # [Hz] /joint_states rate; capped at one per control period
-                                    #   (50 Hz) in this version
+                                    #   and then the state is published; false: real time
+    joint_state_rate: 500.0         # [Hz] real time: /joint_states and /clock rate (1..1000);
+                                    #   sync mode publishes one state per command
     command_timeout: 0.1            # [s] real-time mode: when the newest joint_command is older than
                                     #   this (header stamp vs the simulation clock), brake to rest
     brake_acceleration_scale: 0.5   # fraction of the joint acceleration limits used when braking
+    interpolation: ruckig           # sync mode: ruckig (jerk-limited) | hold (the in-process
+                                    #   evaluation's held acceleration, bit-exact); real time: ruckig
+    marker_rate: 10.0               # [Hz] /sim/markers (tray, object, goal) for RViz

@@ -269,20 +269,48 @@ class Simulator:
         frac = j / n
         q_tgt = q_int + frac * (q_des - q_int[-1])
         dq_tgt = dq_int + frac * (dq_des - dq_int[-1])
+        res = self._track(q_tgt[:n], dq_tgt[:n], np.broadcast_to(ddq, (n, NQ)))
+        self._q_t, self._dq_t, self._ddq_cmd = q_des, dq_des, ddq
+        return res
 
+    def track(self, q_tgt: np.ndarray, dq_tgt: np.ndarray, ddq_tgt: np.ndarray) -> StepResult:
+        """Advance ``len(q_tgt)`` physics steps following explicit per-step joint targets.
+
+        The interface of an online interpolator (``sim_bridge``'s ruckig stream): row k is the
+        target at the *start* of physics step k, with its acceleration as feed-forward.
+
+        Args:
+            q_tgt, dq_tgt, ddq_tgt: (n, 7) [rad, rad/s, rad/s^2], n >= 1, finite.
+
+        Raises:
+            InputError: wrong shapes or non-finite values (nothing is simulated then).
+        """
+        arrs = []
+        for name, v in (("q_tgt", q_tgt), ("dq_tgt", dq_tgt), ("ddq_tgt", ddq_tgt)):
+            a = np.asarray(v, dtype=np.float64)
+            if a.ndim != 2 or a.shape[1] != NQ or a.shape[0] < 1:
+                raise InputError(f"{name}: expected shape (n, {NQ}) with n >= 1, got {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise InputError(f"{name}: non-finite values")
+            arrs.append(a)
+        if not arrs[0].shape == arrs[1].shape == arrs[2].shape:
+            raise InputError(f"targets of different lengths: {[a.shape[0] for a in arrs]}")
+        res = self._track(*arrs)
+        self._q_t, self._dq_t, self._ddq_cmd = arrs[0][-1].copy(), arrs[1][-1].copy(), arrs[2][-1].copy()
+        return res
+
+    def _track(self, q_tgt: np.ndarray, dq_tgt: np.ndarray, ddq_tgt: np.ndarray) -> StepResult:
         m, d, ctrl = self.model, self.data, self.controller
         sat = np.zeros(NQ, dtype=bool)
-        for k in range(n):
+        tau = self._tau
+        for k in range(q_tgt.shape[0]):
             mujoco.mj_step1(m, d)
-            tau = ctrl.torque(d, q_tgt[k], dq_tgt[k], ddq)
+            tau = ctrl.torque(d, q_tgt[k], dq_tgt[k], ddq_tgt[k])
             sat |= ctrl.saturated
             d.ctrl[:NQ] = tau
             mujoco.mj_step2(m, d)
         self._tau = tau
         self._saturated = sat
-        self._q_t = q_des
-        self._dq_t = dq_des
-        self._ddq_cmd = ddq
         return self.result()
 
     # ---------------------------------------------------------------- ground truth

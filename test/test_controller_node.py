@@ -173,8 +173,12 @@ class Graph:
         self.cmd_stamps: list[float] = []
         self.ctl_tray: list[tuple[str, str]] = []  # (topic, frame) of /tray/* messages
         n = self.node
-        n.create_subscription(DiagnosticArray, "/diagnostics",
-                              lambda m: self.diag.append(diagnostic_values(m)), 50)
+        def on_diag(m: DiagnosticArray) -> None:
+            d = diagnostic_values(m, "controller: waiter controller")  # not the sim_bridge's
+            if d:
+                self.diag.append(d)
+
+        n.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
         n.create_subscription(PoseStamped, "/sim/tray_pose",
                               lambda m: self.tray.append(pose_stamped_to_arrays(m)[0]), 50)
         n.create_subscription(Float64, "/sim/slip", lambda m: self.slip.append(m.data), 50)

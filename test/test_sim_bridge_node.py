@@ -176,10 +176,12 @@ def test_lockstep_commands_slip_and_reset(ros: dict[str, Any]) -> None:
 @pytest.mark.ros
 @pytest.mark.parametrize("ros", [False], indirect=True)
 def test_real_time_drops_bad_commands_and_brakes_after_timeout(ros: dict[str, Any]) -> None:
-    """Real time: invalid commands are dropped; a single moving command is extrapolated for
-    command_timeout (0.1 s) and then braked to rest within the acceleration limits."""
+    """Real time: 500 Hz joint states and markers; invalid commands are dropped; a single moving
+    command is reached, coasted for command_timeout (0.1 s) and then braked to rest within the
+    acceleration limits."""
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
+    from visualization_msgs.msg import MarkerArray
 
     from cvmpc_ros.nodes.conversions import joint_state_to_arrays, to_joint_trajectory
 
@@ -188,8 +190,10 @@ def test_real_time_drops_bad_commands_and_brakes_after_timeout(ros: dict[str, An
     home = cfg.home_q("center")
     node = ros["node"]
     states: list[tuple[np.ndarray, np.ndarray, float]] = []
+    markers: list[Any] = []
     node.create_subscription(JointState, "/joint_states",
-                             lambda m: states.append(joint_state_to_arrays(m, names)), 10)
+                             lambda m: states.append(joint_state_to_arrays(m, names)), 100)
+    node.create_subscription(MarkerArray, "/sim/markers", markers.append, 10)
     pub = node.create_publisher(JointTrajectory, "joint_command", 10)
     _spin_until(ros, lambda: len(states) > 0, 30.0, "the first /joint_states")
     _spin_until(ros, lambda: pub.get_subscription_count() > 0, 10.0, "sim_bridge's joint_command subscription")
@@ -202,10 +206,15 @@ def test_real_time_drops_bad_commands_and_brakes_after_timeout(ros: dict[str, An
     pub.publish(wrong)
     n = len(states)
     t_wall = time.monotonic()
-    _spin_until(ros, lambda: len(states) >= n + 10, 5.0, "10 more states")
-    rate = 10 / (time.monotonic() - t_wall)
+    _spin_until(ros, lambda: len(states) >= n + 100, 5.0, "100 more states")
+    rate = 100 / (time.monotonic() - t_wall)
     np.testing.assert_allclose(states[-1][0], home, atol=1e-3)  # held (controller sag ~2e-4): bad ones dropped
-    np.testing.assert_allclose(np.diff([s[2] for s in states[-10:]]), PERIOD, atol=1e-6)
+    dt = np.diff([s[2] for s in states[-100:]])
+    assert np.all(dt > 0.0)
+    assert abs(np.median(dt) - 0.002) < 1e-6, f"joint_states every {np.median(dt) * 1e3:.2f} ms of sim time"
+    _spin_until(ros, lambda: len(markers) > 0, 5.0, "/sim/markers")
+    shapes = sorted(m.type for m in markers[-1].markers if m.action == 0)
+    assert shapes == [1, 1], f"tray and cube markers expected, got types {shapes}"
 
     # one feasible moving command (ddq 10 rad/s^2 for one period on joint 1), unstamped, then silence
     q, dq, ddq = home.copy(), np.zeros(7), np.zeros(7)
@@ -214,12 +223,18 @@ def test_real_time_drops_bad_commands_and_brakes_after_timeout(ros: dict[str, An
     q[0] += 0.5 * ddq[0] * PERIOD**2
     pub.publish(to_joint_trajectory(q, dq, ddq, names))
     n = len(states)
-    _spin_until(ros, lambda: len(states) >= n + 30, 5.0, "30 states after the command")
+    t_cmd = states[-1][2]
+    _spin_until(ros, lambda: states[-1][2] > t_cmd + 0.4, 5.0, "0.4 s of states after the command")
     moved = states[-1][0][0] - home[0]
-    # 0.002 rad + 0.2 rad/s for ~0.1 s + braking at 7.5 rad/s^2 (0.0027 rad): ~0.025 rad
+    # ruckig to 0.002 rad, 0.2 rad/s; coasting to the 0.1 s timeout; a jerk-limited stop at
+    # 7.5 rad/s^2 (0.0027 rad): ~0.025 rad
     print(f"joint_states at {rate:.0f} Hz (wall), joint 1 moved {moved:.4f} rad, final |dq| "
           f"{np.abs(states[-1][1]).max():.1e} rad/s")
     assert 0.01 < moved < 0.04
     assert np.abs(states[-1][1]).max() < 1e-2
     dqs = np.array([s[1][0] for s in states[n:]])
-    assert np.all(np.abs(np.diff(dqs)) / PERIOD < 1.5 * cfg.limits.acceleration[0])
+    ts = np.array([s[2] for s in states[n:]])
+    # measured accelerations (velocity differences over >= 10 ms) within the limit
+    k = 5
+    acc = (dqs[k:] - dqs[:-k]) / (ts[k:] - ts[:-k])
+    assert np.all(np.abs(acc) < 1.2 * cfg.limits.acceleration[0]), f"max |ddq1| {np.abs(acc).max():.1f}"

@@ -156,8 +156,17 @@ def run(args: argparse.Namespace) -> int:
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
         node.create_subscription(JointTrajectory, "joint_command", lambda _m: arrivals.append(time.perf_counter()),
                                  reliable)
-        node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diags.append(diagnostic_values(m)),
-                                 reliable)
+        bridge_diags: list[dict[str, str]] = []
+
+        def on_diag(m: DiagnosticArray) -> None:
+            d = diagnostic_values(m, "controller: waiter controller")
+            if d:
+                diags.append(d)
+            d = diagnostic_values(m, "sim_bridge: simulated robot")
+            if d:
+                bridge_diags.append(d)
+
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, reliable)
         node.create_subscription(Float64, "/sim/slip", lambda m: slips.append(float(m.data)),  # type: ignore[attr-defined]
                                  reliable)
         pub_goal = node.create_publisher(PoseStamped, "/goal_pose", 10)
@@ -186,6 +195,7 @@ def run(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         i0 = len(arrivals)
         n_diag0 = len(diags)
+        nb0 = max(len(bridge_diags) - 1, 0)
         next_goal = t0
         print(f"bench-realtime: {args.controller} / {args.object}, domain {dom}, measuring {args.seconds:g} s "
               f"(a far goal every {args.goal_every:g} s) ...", flush=True)
@@ -212,6 +222,15 @@ def run(args: argparse.Namespace) -> int:
                 windows.append({"from_s": float(w0), "p95_ms": ws_["p95_ms"], "max_ms": ws_["max_ms"],
                                 "share_over_limit": ws_["share_over_limit"]})
         d_run = diags[n_diag0:]
+        t_flush = time.monotonic() + 1.5  # the bridge's counters after the measured window (1 Hz)
+        nb = len(bridge_diags)
+        while len(bridge_diags) == nb and time.monotonic() < t_flush:
+            ex.spin_once(timeout_sec=0.05)
+        b_last = bridge_diags[-1] if bridge_diags else {}
+        b_first = bridge_diags[nb0] if len(bridge_diags) > nb0 else {}
+
+        def b_count(key: str) -> int:
+            return int(b_last.get(key, "0")) - int(b_first.get(key, "0"))
         last = d_run[-1] if d_run else {}
         statuses = [d.get("status", "") for d in d_run]
         result: dict[str, Any] = {
@@ -232,6 +251,9 @@ def run(args: argparse.Namespace) -> int:
             "tracking_error_rad_max": max((float(d.get("tracking_error_rad_max", "nan")) for d in d_run),
                                           default=math.nan),
             "max_slip_mm": float(max(slips) * 1e3) if slips else float("nan"),
+            "bridge": {k: b_count(k) for k in ("commands", "consumed", "late", "gaps", "coasted",
+                                                "dropped_full_queue", "phase_shifts", "brakes")}
+                      | {"lag_ms": float(b_last.get("lag_ms", "nan"))},
             "cpu_share": cpu,
             "cpu_count": os.cpu_count(),
             "loadavg_before": list(load_before),
@@ -250,6 +272,10 @@ def run(args: argparse.Namespace) -> int:
               f"{result['joint_state_age_ms_max']:.0f} ms); max slip {result['max_slip_mm']:.2f} mm")
         print(f"  controller re-anchored to the measured state {result['reanchors']} times (max |q - q_target| "
               f"{result['tracking_error_rad_max']:.3f} rad)")
+        b = result["bridge"]
+        print(f"  sim_bridge: {b['consumed']} of {b['commands']} commands used, {b['late']} late (run over the "
+              f"rest of their period), {b['gaps']} periods coasted over, {b['dropped_full_queue']} dropped, "
+              f"{b['phase_shifts']} phase corrections, {b['brakes']} brakes, real-time lag {b['lag_ms']:.0f} ms")
         print("  p95 per 10 s: " + ", ".join(f"{w['p95_ms']:.1f}" for w in windows) + " ms")
         print(f"  CPU [cores]: sim_bridge {cpu['sim_bridge']:.2f}, controller {cpu['controller']:.2f}, "
               f"bench {cpu['bench']:.2f}, other processes {cpu['other_processes']:.2f} of {os.cpu_count()}; "

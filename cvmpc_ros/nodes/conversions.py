@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -23,11 +24,13 @@ from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
 
 from cvmpc_ros.errors import InputError
 from cvmpc_ros.rotations import rotation_to_quat_wxyz
 
 __all__ = [
+    "MarkerSpec",
     "accel_stamped_to_arrays",
     "diagnostic_values",
     "duration_to_sec",
@@ -42,6 +45,7 @@ __all__ = [
     "to_diagnostic_array",
     "to_joint_state",
     "to_joint_trajectory",
+    "to_marker_array",
     "to_pose_stamped",
     "to_twist_stamped",
     "twist_stamped_to_arrays",
@@ -307,4 +311,48 @@ def diagnostic_values(msg: DiagnosticArray | DiagnosticStatus, name: str | None 
     out.setdefault("message", st.message)
     lvl = st.level
     out.setdefault("level", str(int.from_bytes(lvl, "little") if isinstance(lvl, bytes) else int(lvl)))
+    return out
+
+
+# ---------------------------------------------------------------- MarkerArray
+class MarkerSpec(NamedTuple):
+    """One RViz marker: an id, a shape and its pose, extents and colour."""
+
+    id: int
+    shape: str  #: 'box', 'cylinder' or 'sphere'
+    position: Sequence[float] | np.ndarray  #: (3,) [m] centre
+    quat_wxyz: Sequence[float] | np.ndarray  #: (4,) orientation
+    size: Sequence[float] | np.ndarray  #: (3,) [m] full extents (cylinder: 2r, 2r, height)
+    rgba: Sequence[float]  #: (4,) colour, 0..1
+
+
+_SHAPES = {"box": Marker.CUBE, "cylinder": Marker.CYLINDER, "sphere": Marker.SPHERE}
+
+
+def to_marker_array(markers: Sequence[MarkerSpec], frame_id: str, stamp: float | Time, ns: str,
+                    delete_ids: Sequence[int] = ()) -> MarkerArray:
+    """Markers (ADD) plus DELETE entries for ``delete_ids`` -> ``visualization_msgs/MarkerArray``.
+
+    Raises:
+        InputError: an unknown shape, non-finite values, non-positive sizes or colours outside 0..1.
+    """
+    out = MarkerArray()
+    header = _header(stamp, frame_id)
+    for spec in markers:
+        if spec.shape not in _SHAPES:
+            raise InputError(f"marker {spec.id}: shape '{spec.shape}' is not one of {', '.join(_SHAPES)}")
+        size = _vec(spec.size, 3, f"marker {spec.id} size")
+        rgba = _vec(spec.rgba, 4, f"marker {spec.id} colour")
+        if np.any(size <= 0.0):
+            raise InputError(f"marker {spec.id}: sizes must be > 0, got {size.tolist()}")
+        if np.any(rgba < 0.0) or np.any(rgba > 1.0):
+            raise InputError(f"marker {spec.id}: colour components must be in 0..1, got {rgba.tolist()}")
+        pose = to_pose_stamped(spec.position, spec.quat_wxyz, frame_id, stamp).pose
+        m = Marker(header=header, ns=ns, id=int(spec.id), type=_SHAPES[spec.shape], action=Marker.ADD, pose=pose)
+        m.scale.x, m.scale.y, m.scale.z = size.tolist()
+        m.color.r, m.color.g, m.color.b, m.color.a = rgba.tolist()
+        m.frame_locked = False
+        out.markers.append(m)
+    for i in delete_ids:
+        out.markers.append(Marker(header=header, ns=ns, id=int(i), action=Marker.DELETE))
     return out
