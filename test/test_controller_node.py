@@ -299,6 +299,11 @@ def test_goal_reached_without_slip(graph: Graph) -> None:
 @pytest.mark.ros
 def test_killed_bridge_halts_and_restart_resumes(graph: Graph) -> None:
     g = graph
+    # self-contained (also when run alone): the controller is driving the arm when the bridge dies
+    g.send_goal(GOAL)
+    n0 = len(g.diag)
+    g.spin_until(lambda: any(d.get("status") in ("moving", "reached") for d in g.diag[n0:]), 60.0,
+                 "the controller driving the arm")
     g.bridge.send_signal(signal.SIGKILL)
     g.bridge.wait(timeout=5)
     d = g.wait_status("halted-stale-state", 10.0, bridge=False)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gc
 import sys
 from collections.abc import Callable
 from typing import Any
@@ -12,6 +13,10 @@ from cvmpc_ros.errors import CvmpcError
 def spin_node(name: str, make_node: Callable[[], Any], ros_argv: list[str],
               on_exit: Callable[[Any], None] | None = None) -> int:
     """``rclpy.init(ros_argv)``, build the node, spin it until Ctrl-C or an external shutdown.
+
+    After the node is built, everything allocated so far (modules, models, the warm-up) is moved
+    out of the garbage collector's reach (``gc.freeze``): the periodic full collections then scan
+    only what the loop allocates, instead of pausing a 50 Hz loop for milliseconds.
 
     A :class:`CvmpcError` (bad parameter, unknown object, ...) while building or spinning is one
     line on stderr, prefixed with ``name``, and exit code 1. ``on_exit(node)`` runs before the node
@@ -24,6 +29,8 @@ def spin_node(name: str, make_node: Callable[[], Any], ros_argv: list[str],
     node = None
     try:
         node = make_node()
+        gc.collect()
+        gc.freeze()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
