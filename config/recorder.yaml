@@ -13,6 +13,7 @@ recorder:
     flush_period: 0.5               # [s] wall time between chunk flushes + fsync: a crash
                                     #   (kill -9) loses at most about this much
     auto_start: false               # open the first episode at startup
+    reliability: reliable           # reliable | best_effort (also matches best-effort publishers)
     topics:                         # what to record: episode-bag topics (types from
       - /joint_states               #   cvmpc_ros/bags/format.py) or 'NAME:pkg/msg/Type'
       - /joint_command

@@ -40,8 +40,10 @@ at most about ``flush_period`` seconds of messages even when the topics go quiet
 that way is read with ``read_bag(path, salvage=True)`` or rewritten into a complete new bag with
 ``cvmpc bag recover``.
 
-QoS: reliable, keep-last depth 100 (matches reliable publishers such as sim_bridge's; a
-best-effort-only publisher would not be matched).
+QoS: keep-last depth 100, reliable by default (parameter ``reliability``): a reliable subscriber
+gets every message of a reliable publisher (sim_bridge's, the controller's) but is not matched by
+a best-effort-only one (sensor drivers, the sensor-data profile); ``best_effort`` matches both, at
+the price of possible losses under load.
 """
 
 from __future__ import annotations
@@ -64,7 +66,7 @@ HELP = f"""\
 Records one ROS 2 MCAP bag per episode (node name 'recorder').
 
 Bags: <output_dir>/<prefix>_<YYYYmmdd-HHMMSS>_<NNNN>.mcap (NNNN: episode counter of this run).
-Subscribes (raw CDR, reliable QoS depth 100; log time = receive time on the node clock):
+Subscribes (raw CDR, QoS depth 100 of the 'reliability' parameter; log time = receive time on the node clock):
   every topic of the 'topics' parameter, by default all of an episode bag's:
 {chr(10).join(f"    {t:<20} {m}" for t, m in TOPICS.items() if t != EVENT_TOPIC)}
 Publishes:
@@ -80,6 +82,8 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/recorder.yaml):
                        'NAME:pkg/msg/Type' entries (default: all of the format's topics)
   prefix               file name prefix (default 'episode')
   flush_period         [s] wall time between chunk flushes: the most a crash loses (default 0.5)
+  reliability          'reliable' (default: every message of reliable publishers) or 'best_effort'
+                       (also matches best-effort publishers such as sensor drivers)
   auto_start           open the first episode at startup (default false)
   metadata.object, metadata.seed, metadata.start, metadata.goal, metadata.source, metadata.controller
                        strings for the bag's cvmpc_episode metadata, read at each episode start
@@ -142,6 +146,26 @@ def parse_topics(entries: Sequence[str]) -> list[tuple[str, str]]:
     return out
 
 
+RELIABILITY = ("reliable", "best_effort")
+
+
+def recording_qos(reliability: str) -> Any:
+    """The recorder's subscription QoS: keep-last depth 100, ``reliability`` of :data:`RELIABILITY`.
+
+    Raises:
+        ConfigError: another reliability name.
+    """
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    from cvmpc_ros.errors import ConfigError
+
+    if reliability not in RELIABILITY:
+        raise ConfigError(f"reliability must be one of {', '.join(RELIABILITY)}, got '{reliability}'",
+                          field="reliability")
+    policy = ReliabilityPolicy.RELIABLE if reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT
+    return QoSProfile(depth=100, reliability=policy)
+
+
 def bag_path(output_dir: Path, prefix: str, counter: int, wall_time: float | None = None) -> Path:
     """``<output_dir>/<prefix>_<YYYYmmdd-HHMMSS>_<NNNN>.mcap`` (local time)."""
     stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if wall_time is None else wall_time))
@@ -185,7 +209,6 @@ def _run_node(ros_argv: list[str]) -> int:
     from cvmpc_ros.bags.writer import BagWriter
     from cvmpc_ros.errors import CvmpcError
 
-    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     event_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
     event_type = TOPICS[EVENT_TOPIC]
 
@@ -202,6 +225,9 @@ def _run_node(ros_argv: list[str]) -> int:
             d = ParameterDescriptor(description="[s] wall time between chunk flushes")
             d.floating_point_range = [FloatingPointRange(from_value=0.01, to_value=3600.0)]
             self.flush_period = float(self.declare_parameter("flush_period", 0.5, d).value)
+            qos = recording_qos(str(self.declare_parameter(
+                "reliability", "reliable",
+                ParameterDescriptor(description="subscription reliability: reliable | best_effort")).value))
             auto_start = bool(self.declare_parameter(
                 "auto_start", False, ParameterDescriptor(description="open an episode at startup")).value)
             for f in METADATA_FIELDS:
