@@ -9,10 +9,8 @@ halts the controller with a stale-state status and a restarted bridge plus a new
 from __future__ import annotations
 
 import math
-import os
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -20,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from ros_helpers import domain_id, exe, ros_client, spin_until, start_node, stop
 
 REPO = Path(__file__).resolve().parents[1]
 GOAL = (0.45, 0.25, 0.50)  # [m] world
@@ -27,33 +26,9 @@ GOAL_2 = (0.45, -0.15, 0.45)  # [m] after the restart
 TOL = 0.02  # [m] reached / slip limit
 
 
-def _domain_id() -> int:
-    return 201 + os.getpid() % 31  # 201..231: apart from the sim_bridge tests' 1..200
-
-
-def _exe(name: str, module: str) -> list[str]:
-    script = Path(sys.executable).parent / name
-    return [str(script)] if script.exists() else [sys.executable, "-m", module]
-
-
-def _stop(proc: subprocess.Popen[str], what: str) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
-    if proc.stdout is not None:
-        out = proc.stdout.read()
-        if out:
-            print(f"{what} output:\n{out[-4000:]}")
-        proc.stdout.close()
-
-
 # ---------------------------------------------------------------- without ROS running
 def test_help_exits_zero_and_lists_interfaces() -> None:
-    r = subprocess.run([*_exe("controller", "cvmpc_ros.nodes.controller_node"), "--help"], capture_output=True,
+    r = subprocess.run([*exe("controller", "cvmpc_ros.nodes.controller_node"), "--help"], capture_output=True,
                        text=True, timeout=60, cwd=REPO)
     assert r.returncode == 0, r.stderr
     for word in ("/joint_states", "/goal_pose", "joint_command", "/tray/twist", "/diagnostics", "~/enable",
@@ -145,28 +120,19 @@ def test_loop_rejects_goals_brakes_on_stale_states_and_resumes(loop: Any) -> Non
 class Graph:
     """The bridge and controller subprocesses and a client node in their private domain."""
 
-    def __init__(self, dom: int):
-        import rclpy
+    def __init__(self, dom: int, node: Any, ex: Any):
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PoseStamped
-        from rclpy.executors import SingleThreadedExecutor
         from std_msgs.msg import Float64
         from trajectory_msgs.msg import JointTrajectory
 
         from cvmpc_ros.nodes.conversions import diagnostic_values, pose_stamped_to_arrays
 
-        self.env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                        PYTHONUNBUFFERED="1")
+        self.dom, self.node, self.ex = dom, node, ex
         self.bridge = self.start_bridge()
-        self.controller = subprocess.Popen(
-            [*_exe("controller", "cvmpc_ros.nodes.controller_node"), "--ros-args", "--params-file",
-             str(REPO / "config" / "controller.yaml"), "-p", "sync:=true", "-p", "use_sim_time:=true"],
-            cwd=REPO, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        self.ctx = rclpy.Context()
-        rclpy.init(context=self.ctx, domain_id=dom)
-        self.node = rclpy.create_node("test_controller_node", context=self.ctx)
-        self.ex = SingleThreadedExecutor(context=self.ctx)
-        self.ex.add_node(self.node)
+        self.controller = start_node(
+            [*exe("controller", "cvmpc_ros.nodes.controller_node"), "--ros-args", "--params-file",
+             str(REPO / "config" / "controller.yaml"), "-p", "sync:=true", "-p", "use_sim_time:=true"], dom, REPO)
         self.diag: list[dict[str, str]] = []
         self.tray: list[np.ndarray] = []
         self.slip: list[float] = []
@@ -193,26 +159,18 @@ class Graph:
         self.pub_goal = n.create_publisher(PoseStamped, "/goal_pose", 10)
 
     def start_bridge(self) -> subprocess.Popen[str]:
-        return subprocess.Popen(
-            [*_exe("sim_bridge", "sim_bridge.node"), "--ros-args", "--params-file",
-             str(REPO / "config" / "sim_bridge.yaml"), "-p", "sync:=true"],
-            cwd=REPO, env=self.env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        return start_node([*exe("sim_bridge", "sim_bridge.node"), "--ros-args", "--params-file",
+                           str(REPO / "config" / "sim_bridge.yaml"), "-p", "sync:=true"], self.dom, REPO)
 
     def close(self) -> None:
-        import rclpy
-
-        _stop(self.controller, "controller")
-        _stop(self.bridge, "sim_bridge")
-        rclpy.try_shutdown(context=self.ctx)
+        stop(self.controller, "controller", tail=4000)
+        stop(self.bridge, "sim_bridge", tail=4000)
 
     def spin_until(self, cond: Callable[[], bool], timeout: float, what: str, bridge: bool = True) -> None:
-        t_end = time.monotonic() + timeout
-        while not cond():
-            assert self.controller.poll() is None, f"controller exited with {self.controller.returncode}"
-            if bridge:
-                assert self.bridge.poll() is None, f"sim_bridge exited with {self.bridge.returncode}"
-            assert time.monotonic() < t_end, f"timed out after {timeout} s waiting for {what}"
-            self.ex.spin_once(timeout_sec=0.05)
+        procs = {"controller": self.controller}
+        if bridge:
+            procs["sim_bridge"] = self.bridge
+        spin_until(self.ex, cond, timeout, what, procs)
 
     def send_goal(self, p: tuple[float, float, float], frame: str = "world") -> None:
         from cvmpc_ros.nodes.conversions import to_pose_stamped
@@ -230,19 +188,16 @@ class Graph:
 
 @pytest.fixture(scope="module")
 def graph() -> Iterator[Graph]:
-    old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    g = Graph(_domain_id())
-    try:
-        g.spin_until(lambda: len(g.diag) > 0 and len(g.tray) > 0, 60.0, "the controller's first diagnostics")
-        g.spin_until(lambda: g.pub_goal.get_subscription_count() > 0, 10.0, "the controller's /goal_pose subscription")
-        yield g
-    finally:
-        if old is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old
-        g.close()
+    dom = domain_id()
+    with ros_client(dom, "test_controller_node") as (node, ex):
+        g = Graph(dom, node, ex)
+        try:
+            g.spin_until(lambda: len(g.diag) > 0 and len(g.tray) > 0, 60.0, "the controller's first diagnostics")
+            g.spin_until(lambda: g.pub_goal.get_subscription_count() > 0, 10.0,
+                         "the controller's /goal_pose subscription")
+            yield g
+        finally:
+            g.close()
 
 
 @pytest.mark.ros

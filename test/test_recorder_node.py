@@ -9,17 +9,16 @@ from __future__ import annotations
 
 import ast
 import hashlib
-import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import pytest
+from ros_helpers import domain_id, exe, ros_client, spin_until, start_node, stop
 
 from cvmpc_ros.bags.format import EVENT_SLIP, EVENT_START, EVENT_STOP, EVENT_TOPIC, TOPICS
 
@@ -28,13 +27,8 @@ N_JS = 50  # /joint_states messages of an episode (50 Hz)
 PERIOD = 0.02
 
 
-def _domain_id(k: int) -> int:
-    return 1 + (os.getpid() * 11 + 37 * k + 5) % 230
-
-
 def _node_cmd(name: str) -> list[str]:
-    script = Path(sys.executable).parent / name
-    return [str(script)] if script.exists() else [sys.executable, "-m", f"cvmpc_ros.nodes.{name}_node"]
+    return exe(name, f"cvmpc_ros.nodes.{name}_node")
 
 
 @pytest.mark.parametrize("name", ["recorder", "replay", "demonstrator"])
@@ -56,12 +50,7 @@ class Graph:
         self.proc, self.node, self.ex = proc, node, ex
 
     def spin_until(self, cond: Callable[[], bool], timeout: float, what: str, alive: bool = True) -> None:
-        t_end = time.monotonic() + timeout
-        while not cond():
-            if alive:
-                assert self.proc.poll() is None, f"the node exited with {self.proc.returncode}"
-            assert time.monotonic() < t_end, f"timed out after {timeout} s waiting for {what}"
-            self.ex.spin_once(timeout_sec=0.01)
+        spin_until(self.ex, cond, timeout, what, {"the node": self.proc} if alive else None, period=0.01)
 
     def spin_for(self, seconds: float) -> None:
         t_end = time.monotonic() + seconds
@@ -89,44 +78,17 @@ class Graph:
 @pytest.fixture
 def recorder(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Graph]:
     """A recorder subprocess (extra ``-p`` arguments: ``request.param``) writing into tmp_path/bags."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
     extra: list[str] = list(getattr(request, "param", []))
-    dom = _domain_id(len(request.node.name))
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    dom = domain_id()
     args = ["-p", f"output_dir:={tmp_path / 'bags'}", "-p", "flush_period:=0.5"]
     for e in extra:
         args += ["-p", e]
-    proc = subprocess.Popen([*_node_cmd("recorder"), "--ros-args", *args], cwd=tmp_path, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    ctx = rclpy.Context()
+    proc = start_node([*_node_cmd("recorder"), "--ros-args", *args], dom, tmp_path)
     try:
-        rclpy.init(context=ctx, domain_id=dom)
-        node = rclpy.create_node("test_recorder", context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        yield Graph(proc, node, ex)
+        with ros_client(dom, "test_recorder") as (node, ex):
+            yield Graph(proc, node, ex)
     finally:
-        if old is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=5)
-        if proc.stdout is not None:
-            out = proc.stdout.read()
-            if out:
-                print("recorder output:\n" + out)
-            proc.stdout.close()
-        rclpy.try_shutdown(context=ctx)
+        stop(proc, "recorder")
 
 
 def _joint_state(t: float) -> Any:
@@ -387,26 +349,13 @@ def test_demonstrator_sequences_episodes(recorder: Graph, tmp_path: Path) -> Non
                  "the recorder's /sim subscriptions")
     print(f"recorder matched after {time.monotonic() - t_wait:.2f} s")
     n.create_timer(PERIOD, tick)
-    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get("ROS_DOMAIN_ID", ""), PYTHONUNBUFFERED="1")
-    env["ROS_DOMAIN_ID"] = str(g.node.context.get_domain_id())
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    demo = subprocess.Popen([*_node_cmd("demonstrator"), "--ros-args", "-p", "episodes:=2", "-p", "seed:=3",
-                             "-p", "time_limit:=3.0", "-p", "controller_enable:=''", "-p", "service_timeout:=30.0"],
-                            cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    demo = start_node([*_node_cmd("demonstrator"), "--ros-args", "-p", "episodes:=2", "-p", "seed:=3",
+                       "-p", "time_limit:=3.0", "-p", "controller_enable:=''", "-p", "service_timeout:=30.0"],
+                      g.node.context.get_domain_id(), tmp_path)
     try:
         g.spin_until(lambda: demo.poll() is not None, 50.0, "the demonstrator to finish")
     finally:
-        if demo.poll() is None:
-            demo.send_signal(signal.SIGINT)
-            try:
-                demo.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                demo.kill()
-                demo.wait(timeout=5)
-        assert demo.stdout is not None
-        out = demo.stdout.read()
-        demo.stdout.close()
-        print("demonstrator output:\n" + out)
+        out = stop(demo, "demonstrator")
     assert demo.returncode == 0, out
     assert re.search(r"episode 1/2: reached after \d", out) and re.search(r"episode 2/2: slip .*slip marked", out)
 

@@ -3,16 +3,15 @@ of its recorded inter-arrival times; usage errors exit before ROS starts."""
 
 from __future__ import annotations
 
-import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from ros_helpers import domain_id, exe, ros_client, spin_until, start_node, stop
 
 REPO = Path(__file__).resolve().parents[1]
 RATE = 2.0
@@ -22,8 +21,7 @@ TOL = 0.04  # [s] per inter-arrival time (two shared cores, DDS and two executor
 
 
 def _replay_cmd() -> list[str]:
-    script = Path(sys.executable).parent / "replay"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "cvmpc_ros.nodes.replay_node"]
+    return exe("replay", "cvmpc_ros.nodes.replay_node")
 
 
 def _write_bag(path: Path) -> list[tuple[str, int, float]]:
@@ -59,55 +57,26 @@ def test_usage_errors_exit_before_ros(tmp_path: Path) -> None:
 
 @pytest.mark.ros
 def test_replay_keeps_order_and_scaled_timing(tmp_path: Path) -> None:
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
     bag = tmp_path / "ep.mcap"
     sent = _write_bag(bag)
-    dom = 1 + (os.getpid() * 13 + 101) % 230
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    ctx = rclpy.Context()
-    proc: subprocess.Popen[str] | None = None
-    try:
-        rclpy.init(context=ctx, domain_id=dom)
-        node = rclpy.create_node("test_replay", context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        got: list[tuple[str, float, float]] = []  # (topic, arrival monotonic, value)
-
+    dom = domain_id()
+    got: list[tuple[str, float, float]] = []  # (topic, arrival monotonic, value)
+    with ros_client(dom, "test_replay") as (node, ex):
         def on(topic: str) -> Any:
             return lambda m: got.append((topic, time.monotonic(), float(m.position[0] if topic == "/joint_states"
                                                                         else m.data)))
 
         node.create_subscription(JointState, "/joint_states", on("/joint_states"), 100)
         node.create_subscription(Float64, "/sim/slip", on("/sim/slip"), 100)
-        proc = subprocess.Popen([*_replay_cmd(), str(bag), "--rate", str(RATE), "--wait-subscribers", "20"],
-                                cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        t_end = time.monotonic() + 40.0
-        while len(got) < len(sent) and time.monotonic() < t_end:
-            ex.spin_once(timeout_sec=0.002)
-        assert proc.wait(timeout=10) == 0
-    finally:
-        if old is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old
-        if proc is not None:
-            if proc.poll() is None:
-                proc.send_signal(signal.SIGINT)
-                try:
-                    proc.wait(timeout=5)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait(timeout=5)
-            if proc.stdout is not None:
-                print("replay output:\n" + proc.stdout.read())
-                proc.stdout.close()
-        rclpy.try_shutdown(context=ctx)
+        proc = start_node([*_replay_cmd(), str(bag), "--rate", str(RATE), "--wait-subscribers", "20"], dom, tmp_path)
+        try:
+            spin_until(ex, lambda: len(got) >= len(sent), 40.0, "all replayed messages", period=0.002)
+            assert proc.wait(timeout=10) == 0
+        finally:
+            stop(proc, "replay")
 
     assert [(t, v) for t, _, v in got] == [(t, v) for t, _, v in sent], "order or content differs"
     want = np.diff([ns for _, ns, _ in sent]) * 1e-9 / RATE
@@ -123,52 +92,31 @@ def test_replay_keeps_order_and_scaled_timing(tmp_path: Path) -> None:
 @pytest.mark.ros
 def test_replay_topics_filter_and_loop(tmp_path: Path) -> None:
     """--topics plays only those; --loop starts over until SIGINT, which exits 0."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64
 
     bag = tmp_path / "ep.mcap"
     slips = [v for t, _, v in _write_bag(bag) if t == "/sim/slip"]
-    dom = 1 + (os.getpid() * 13 + 151) % 230
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
-    old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    ctx = rclpy.Context()
-    proc: subprocess.Popen[str] | None = None
+    dom = domain_id()
     got_slip: list[float] = []
     got_js: list[Any] = []
-    try:
-        rclpy.init(context=ctx, domain_id=dom)
-        node = rclpy.create_node("test_replay_loop", context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
+    with ros_client(dom, "test_replay_loop") as (node, ex):
         node.create_subscription(JointState, "/joint_states", got_js.append, 100)
         def on_slip(m: Float64) -> None:
             got_slip.append(m.data)
 
         node.create_subscription(Float64, "/sim/slip", on_slip, 100)
-        proc = subprocess.Popen([*_replay_cmd(), str(bag), "--rate", "10", "--topics", "/sim/slip", "--loop",
-                                 "--wait-subscribers", "20"],
-                                cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        t_end = time.monotonic() + 40.0
-        while len(got_slip) < 2 * len(slips) + 1 and time.monotonic() < t_end:
-            assert proc.poll() is None, "replay --loop exited by itself"
-            ex.spin_once(timeout_sec=0.01)
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=10) == 0
-    finally:
-        if old is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old
-        if proc is not None:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait(timeout=5)
-            if proc.stdout is not None:
-                print("replay output:\n" + proc.stdout.read())
-                proc.stdout.close()
-        rclpy.try_shutdown(context=ctx)
+        proc = start_node([*_replay_cmd(), str(bag), "--rate", "10", "--topics", "/sim/slip", "--loop",
+                           "--wait-subscribers", "20"], dom, tmp_path)
+        try:
+            # no timeout assertion: after 40 s the checks below decide on what came
+            t_end = time.monotonic() + 40.0
+            while len(got_slip) < 2 * len(slips) + 1 and time.monotonic() < t_end:
+                assert proc.poll() is None, "replay --loop exited by itself"
+                ex.spin_once(timeout_sec=0.01)
+            proc.send_signal(signal.SIGINT)
+            assert proc.wait(timeout=10) == 0
+        finally:
+            stop(proc, "replay")
     assert got_slip[: 2 * len(slips)] == slips + slips
     assert not got_js

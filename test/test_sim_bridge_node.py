@@ -6,10 +6,7 @@ limited to localhost; this process talks to it through its own rclpy context in 
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -17,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from ros_helpers import domain_id, exe, ros_client, spin_until, start_node, stop
 
 from cvmpc_ros.robot.config import load_panda_config
 
@@ -28,13 +26,8 @@ DELTA = 0.05  # [rad] joint-1 motion
 TRACK_TOL = 0.005  # [rad] |q1 - target| after the motion and the hold
 
 
-def _domain_id() -> int:
-    return 1 + (os.getpid() * 7 + 13) % 100
-
-
 def _bridge_cmd() -> list[str]:
-    script = Path(sys.executable).parent / "sim_bridge"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "sim_bridge.node"]
+    return exe("sim_bridge", "sim_bridge.node")
 
 
 def test_help_exits_zero_and_lists_topics() -> None:
@@ -56,50 +49,18 @@ def _min_jerk(k: int, n: int) -> tuple[float, float, float]:
 @pytest.fixture
 def ros(request: pytest.FixtureRequest) -> Iterator[dict[str, Any]]:
     """A sim_bridge subprocess (``request.param``: sync) and an rclpy node in its private domain."""
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-
     sync = bool(request.param)
-    dom = _domain_id() + (0 if sync else 100)  # each test its own domain (1..200 of the 0..232 allowed)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(dom), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([*_bridge_cmd(), "--ros-args", "-p", f"sync:={str(sync).lower()}"], cwd=REPO, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    old = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE")
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    ctx = rclpy.Context()
+    dom = domain_id()  # each test its own domain
+    proc = start_node([*_bridge_cmd(), "--ros-args", "-p", f"sync:={str(sync).lower()}"], dom, REPO)
     try:
-        rclpy.init(context=ctx, domain_id=dom)
-        node = rclpy.create_node("test_sim_bridge", context=ctx)
-        ex = SingleThreadedExecutor(context=ctx)
-        ex.add_node(node)
-        yield {"proc": proc, "node": node, "ex": ex}
+        with ros_client(dom, "test_sim_bridge") as (node, ex):
+            yield {"proc": proc, "node": node, "ex": ex}
     finally:
-        if old is None:
-            os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
-        else:
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = old
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout=5)
-        if proc.stdout is not None:
-            out = proc.stdout.read()
-            if out:
-                print("sim_bridge output:\n" + out)
-            proc.stdout.close()
-        rclpy.try_shutdown(context=ctx)
+        stop(proc, "sim_bridge")
 
 
 def _spin_until(ros: dict[str, Any], cond: Callable[[], bool], timeout: float, what: str) -> None:
-    t_end = time.monotonic() + timeout
-    while not cond():
-        assert ros["proc"].poll() is None, f"sim_bridge exited with {ros['proc'].returncode}"
-        assert time.monotonic() < t_end, f"timed out after {timeout} s waiting for {what}"
-        ros["ex"].spin_once(timeout_sec=0.05)
+    spin_until(ros["ex"], cond, timeout, what, {"sim_bridge": ros["proc"]})
 
 
 @pytest.mark.ros
