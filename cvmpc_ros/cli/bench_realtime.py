@@ -243,6 +243,9 @@ def run(args: argparse.Namespace) -> int:
             "controller_step_ms_median": float(last.get("step_ms_median", "nan")),
             "controller_step_ms_p95": float(last.get("step_ms_p95", "nan")),
             "controller_loop_rate_hz": float(last.get("loop_rate_hz", "nan")),
+            # the controller's own publish times (steady clock, last 200 periods = 4 s, worst window)
+            "controller_publish_period_ms_p95_max": max(
+                (float(d.get("publish_period_ms_p95", "nan")) for d in d_run), default=math.nan),
             "joint_state_age_ms_max": max((float(d.get("state_age_ms_max", "nan")) for d in d_run), default=math.nan),
             "statuses_seen": sorted(set(statuses)),
             "windows_10s": windows,
@@ -270,6 +273,8 @@ def run(args: argparse.Namespace) -> int:
               f"p95 {result['controller_step_ms_p95']:.2f} ms; statuses {', '.join(result['statuses_seen'])}; "
               f"stale halts {result['stale_halts']} (max joint-state age "
               f"{result['joint_state_age_ms_max']:.0f} ms); max slip {result['max_slip_mm']:.2f} mm")
+        print(f"  controller's own publish period: p95 up to {result['controller_publish_period_ms_p95_max']:.2f} "
+              f"ms (4 s windows; the rest of the period jitter is delivery to this process)")
         print(f"  controller re-anchored to the measured state {result['reanchors']} times (max |q - q_target| "
               f"{result['tracking_error_rad_max']:.3f} rad)")
         b = result["bridge"]

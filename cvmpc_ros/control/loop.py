@@ -392,6 +392,7 @@ class ControlLoop:
         level = {IDLE: "ok", MOVING: "ok", REACHED: "ok", REJECTED_GOAL: "warn"}.get(status, "error")
         steps = np.asarray(self.stats.step_ms, dtype=np.float64)
         ages = np.asarray(self.stats.state_age_ms, dtype=np.float64)
+        periods = np.diff(np.asarray(self.stats.publish_t, dtype=np.float64)) * 1e3  # [ms] the last 200
         values: dict[str, object] = {
             "status": status,
             "reason": self.reason,
@@ -400,6 +401,8 @@ class ControlLoop:
             "step_ms_median": float(np.median(steps)) if steps.size else 0.0,
             "step_ms_p95": float(np.percentile(steps, 95)) if steps.size else 0.0,
             "step_ms_max": float(steps.max()) if steps.size else 0.0,
+            "publish_period_ms_p95": float(np.percentile(periods, 95)) if periods.size else 0.0,
+            "publish_period_ms_max": float(periods.max()) if periods.size else 0.0,
             "state_age_ms_median": float(np.median(ages)) if ages.size else 0.0,
             "state_age_ms_max": float(ages.max()) if ages.size else 0.0,
             "enabled": self.enabled,
