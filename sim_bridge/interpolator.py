@@ -18,9 +18,10 @@ the command after the given duration:
 Between commands it keeps going:
 
 * ``segment`` — on the way to the last command;
-* ``coast`` — the command was reached and no new one arrived: the acceleration ramps to zero
-  within the jerk limits and the velocity is then held (what the old bridge's constant-velocity
-  extrapolation did, without the acceleration step);
+* ``coast`` — the command was reached and no new one arrived: the last acceleration is kept for
+  ``coast_hold`` (two periods; within the velocity limits) — where a smooth command stream would
+  have gone, so a command that arrives a few milliseconds late needs almost no correction — and
+  then ramps to zero within the jerk limits, the velocity being held from there;
 * ``brake`` — :meth:`brake` was called (commands timed out): a jerk-limited stop to rest, all
   joints together, at ``brake_acceleration_scale`` of the acceleration limits;
 * ``hold`` — at rest.
@@ -34,7 +35,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from ruckig import ControlInterface, InputParameter, Result, Ruckig, Trajectory
+from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from cvmpc_ros.errors import InputError
 
@@ -57,9 +58,11 @@ class JointInterpolator:
         limits: velocity, acceleration and jerk limits (nq,) each.
         timestep: [s] sample period (the physics step, 0.001 s).
         brake_acceleration_scale: fraction of the acceleration limits used by :meth:`brake`.
+        coast_hold: [s] how long a coast keeps the last acceleration before ramping it to zero.
     """
 
-    def __init__(self, limits: InterpolatorLimits, timestep: float, brake_acceleration_scale: float = 0.5):
+    def __init__(self, limits: InterpolatorLimits, timestep: float, brake_acceleration_scale: float = 0.5,
+                 coast_hold: float = 0.04):
         if not timestep > 0.0:
             raise InputError(f"timestep must be > 0, got {timestep}")
         if not 0.0 < brake_acceleration_scale <= 1.0:
@@ -70,6 +73,7 @@ class JointInterpolator:
         self.a_max = np.asarray(limits.acceleration, dtype=np.float64)
         self.j_max = np.asarray(limits.jerk, dtype=np.float64)
         self.a_brake = brake_acceleration_scale * self.a_max
+        self.coast_hold = float(coast_hold)  #: [s] a coast keeps the last acceleration this long
         self._otg = Ruckig(self.nq)
         self._traj = Trajectory(self.nq)
         self.mode = HOLD
@@ -102,7 +106,10 @@ class JointInterpolator:
         return inp
 
     def _plan(self, inp: InputParameter, mode: str) -> bool:
-        res = self._otg.calculate(inp, self._traj)
+        try:
+            res = self._otg.calculate(inp, self._traj)
+        except RuckigError:  # an input it refuses (e.g. a target state that must exceed a limit)
+            return False
         if res not in (Result.Working, Result.Finished):
             return False
         self.mode, self._t, self._poly = mode, 0.0, None
@@ -154,9 +161,25 @@ class JointInterpolator:
         return False
 
     def coast(self) -> None:
-        """Ramp the acceleration to zero (jerk-limited) and hold the velocity reached."""
+        """No new command: keep the last acceleration for ``coast_hold`` (the command stream's
+        best guess of where the next command goes — a late command then needs no correction),
+        within the velocity limits; then ramp the acceleration to zero (jerk-limited) and hold
+        the velocity reached."""
         if self.mode in (COAST, HOLD, BRAKE):
             return
+        n = round(self.coast_hold / self.h)
+        if n >= 1 and np.any(self.ddq != 0.0):
+            t = (np.arange(n + 1) * self.h)[:, None]
+            v = self.dq + t * self.ddq
+            ok = np.all(np.abs(v) <= self.v_max, axis=1)
+            m = int(np.argmin(ok)) if not ok.all() else n + 1  # samples within the limits
+            if m >= 2:
+                q = self.q + t[:m] * self.dq + 0.5 * t[:m] ** 2 * self.ddq
+                self.mode, self._poly, self._k = COAST, (q, v[:m], np.broadcast_to(self.ddq, q.shape)), 1
+                return
+        self._ramp()
+
+    def _ramp(self) -> None:
         inp = self._input(ControlInterface.Velocity)
         inp.target_velocity = np.clip(self.dq, -self.v_max, self.v_max).tolist()
         inp.target_acceleration = [0.0] * self.nq
@@ -197,9 +220,12 @@ class JointInterpolator:
             self.q, self.dq, self.ddq = pq[k], pv[k], pa[k]
             if k + 1 < pq.shape[0]:
                 self._k = k + 1
-            else:
+            else:  # a segment's end: coast; a coast's held acceleration: ramp it to zero
                 self._poly = None
-                self.coast()
+                if self.mode == SEGMENT:
+                    self.coast()
+                else:
+                    self._ramp()
             return
         self._t += h
         if self._t <= self._traj.duration:

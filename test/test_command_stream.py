@@ -41,9 +41,11 @@ def test_command_is_reached_at_the_duration_and_then_coasts(limits: Interpolator
     np.testing.assert_allclose(it.q, q, atol=1e-9)  # reached after exactly one period
     np.testing.assert_allclose(it.dq, dq, atol=1e-9)
     np.testing.assert_allclose(it.ddq, ddq, atol=1e-6)
-    # no new command: the acceleration ramps to zero within the jerk limit, then the velocity holds
-    qc, dqc, ddqc = it.advance(50)
+    # no new command: the acceleration is kept for 40 ms (coast_hold), then ramps to zero within
+    # the jerk limit, and the velocity holds
+    qc, dqc, ddqc = it.advance(100)
     assert it.mode == COAST
+    np.testing.assert_allclose(ddqc[:40], np.broadcast_to(ddq, (40, 7)), atol=1e-9)
     np.testing.assert_allclose(ddqc[-10:], 0.0, atol=1e-9)
     np.testing.assert_allclose(dqc[-1], dqc[-10], atol=1e-12)
     assert np.all(np.abs(np.diff(ddqc, axis=0)) / H <= limits.jerk * (1 + 1e-6))
@@ -126,7 +128,7 @@ def test_jittered_commands_lock_mid_period_and_none_is_lost(limits: Interpolator
     traj = _trajectory(n, q0)
     arrivals = offset + NS * np.arange(n) + rng.integers(-3, 4, size=n)
     arrivals = np.maximum.accumulate(np.maximum(arrivals, 0))
-    q = _feed(stream, traj, arrivals)
+    q = _feed(stream, traj, arrivals)[: int(arrivals[-1]) + 2 * NS]  # until the last command is done
     st = stream.stats
     assert st.consumed == n and st.dropped == 0
     assert st.gaps <= 1, f"coasted over {st.gaps} periods (phase shifts {st.phase_shifts})"
@@ -161,25 +163,26 @@ def test_a_full_queue_drops_the_oldest(limits: InterpolatorLimits) -> None:
 
 
 def test_a_late_command_runs_over_the_rest_of_its_segment(limits: InterpolatorLimits) -> None:
-    """Command 30 arrives 6 ms after the boundary it was due at (the phase is locked mid-period):
-    it is run over the remaining 14 ms, the motion stays on the grid and smooth."""
+    """A fast stream (up to 1.7 rad/s, 6 rad/s^2): command 15 arrives 6 ms after the boundary it was
+    due at (the phase is locked mid-period). It runs over the remaining 14 ms from where the arm
+    coasted (holding the last acceleration): the motion stays on the grid and nearly unchanged."""
     q0 = np.zeros(7)
-    n = 60
-    traj = _trajectory(n, q0)
+    n = 45
+    traj = [(2.0 * q, 2.0 * dq, 2.0 * ddq) for q, dq, ddq in _trajectory(n, q0)]
     runs = []
     for late in (False, True):
         stream = CommandStream(JointInterpolator(limits, H), StreamConfig(period_steps=NS, timestep=H))
         stream.reset(q0, t0=0.0)
         arrivals = 10 + NS * np.arange(n)
         if late:
-            arrivals[30] += 16  # 6 ms past the boundary at 20 * 31
-        runs.append((_feed(stream, traj, arrivals), stream.stats))
+            arrivals[15] += 16  # 6 ms past the boundary at 20 * 16
+        runs.append((_feed(stream, traj, arrivals)[: int(arrivals[-1]) + 2 * NS], stream.stats))
     (q_ok, st_ok), (q_late, st_late) = runs
-    assert st_ok.late == 0 and st_late.late == 1 and st_late.consumed == n
+    assert st_ok.late == 0 and st_late.late == 1 and st_late.consumed == n and st_late.gaps == 0
     _, a_ok, _ = _derivs(q_ok)
     _, a_late, _ = _derivs(q_late)
-    # the coast (acceleration -> 0 for 6 ms) is the only difference: at most the reference acceleration
     a_ref = max(float(np.abs(c[2]).max()) for c in traj)
-    assert np.abs(a_late - a_ok).max() < 3.0 * a_ref
-    end = NS * (n + 2)
+    assert a_ref > 5.0
+    assert np.abs(a_late - a_ok).max() < 0.5, f"{np.abs(a_late - a_ok).max():.2f} rad/s^2"
+    end = NS * (n + 1)
     np.testing.assert_allclose(q_late[end], q_ok[end], atol=1e-9)  # back on the same grid and path
