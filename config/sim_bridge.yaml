@@ -15,4 +15,8 @@ sim_bridge:
     brake_acceleration_scale: 0.5   # fraction of the joint acceleration limits used when braking
     interpolation: ruckig           # sync mode: ruckig (jerk-limited) | hold (the in-process
                                     #   evaluation's held acceleration, bit-exact); real time: ruckig
+    clock_rate: 100.0               # [Hz] real time: /clock rate (each use_sim_time subscriber
+                                    #   handles every /clock message)
+    command_convention: semi_implicit  # semi_implicit (this package's controllers: dq_k is the
+                                    #   period's average velocity) | exact (the state at its time)
     marker_rate: 10.0               # [Hz] /sim/markers (tray, object, goal) for RViz

@@ -40,6 +40,28 @@ from ruckig import ControlInterface, InputParameter, Result, Ruckig, RuckigError
 from cvmpc_ros.errors import InputError
 
 HOLD, SEGMENT, COAST, BRAKE = "hold", "segment", "coast", "brake"
+CONVENTIONS = ("semi_implicit", "exact")
+
+
+def velocity_lead(convention: str, period: float) -> float:
+    """[s] How a command's velocity relates to the continuous motion, by the sender's convention.
+
+    * ``semi_implicit`` (this package's controllers): the commands come from semi-implicit Euler
+      at the control period T, ``dq_k = dq_{k-1} + T ddq_k``, ``q_k = q_{k-1} + T dq_k``. Such a
+      ``dq_k`` is the *average* velocity of the period that ends at ``q_k``; the continuous
+      constant-acceleration motion through the same positions has the velocity
+      ``dq_k + T/2 ddq_k`` there. Taking ``dq_k`` literally, the interpolator has to make up
+      ``T^2/2 ddq`` of position inside every period — an acceleration overshoot of about 3x the
+      commanded one (measured: 8.3 vs 3.9 rad/s^2 peak, and 3x the slip of the cube).
+    * ``exact``: (q, dq, ddq) is the state at the command's time (e.g. sampled from a smooth
+      trajectory), taken as it is.
+
+    Raises:
+        InputError: another convention name.
+    """
+    if convention not in CONVENTIONS:
+        raise InputError(f"command convention must be one of {', '.join(CONVENTIONS)}, got '{convention}'")
+    return 0.5 * period if convention == "semi_implicit" else 0.0
 
 
 @dataclass(frozen=True)
@@ -59,10 +81,12 @@ class JointInterpolator:
         timestep: [s] sample period (the physics step, 0.001 s).
         brake_acceleration_scale: fraction of the acceleration limits used by :meth:`brake`.
         coast_hold: [s] how long a coast keeps the last acceleration before ramping it to zero.
+        velocity_lead: [s] the command convention (see :func:`velocity_lead`): the velocity a
+            command means at its time is ``dq + velocity_lead * ddq``.
     """
 
     def __init__(self, limits: InterpolatorLimits, timestep: float, brake_acceleration_scale: float = 0.5,
-                 coast_hold: float = 0.04):
+                 coast_hold: float = 0.04, velocity_lead: float = 0.0):
         if not timestep > 0.0:
             raise InputError(f"timestep must be > 0, got {timestep}")
         if not 0.0 < brake_acceleration_scale <= 1.0:
@@ -74,6 +98,7 @@ class JointInterpolator:
         self.j_max = np.asarray(limits.jerk, dtype=np.float64)
         self.a_brake = brake_acceleration_scale * self.a_max
         self.coast_hold = float(coast_hold)  #: [s] a coast keeps the last acceleration this long
+        self.velocity_lead = float(velocity_lead)  #: [s] command velocity = dq + velocity_lead * ddq
         self._otg = Ruckig(self.nq)
         self._traj = Trajectory(self.nq)
         self.mode = HOLD
@@ -145,6 +170,7 @@ class JointInterpolator:
         need longer, as soon as they allow. Target velocity and acceleration beyond the limits are
         clipped to them. Returns False (and keeps the current motion) if no trajectory exists."""
         q, dq, ddq = (np.asarray(x, dtype=np.float64) for x in (q, dq, ddq))
+        dq = dq + self.velocity_lead * ddq
         poly = self._quintic(q, dq, ddq, duration)
         if poly is not None:
             self.mode, self._poly, self._k = SEGMENT, poly, 1

@@ -8,18 +8,20 @@ the simulator but the published time keeps counting from where it was.
 
 Modes (parameter ``sync``):
 
-* real time (default): a steady-clock timer at ``joint_state_rate`` (500 Hz: every 2 ms) advances
-  the physics to the wall clock (1 kHz steps; a bridge that falls more than 0.1 s behind lets the
-  simulation clock slow down instead of jumping) and publishes ``/joint_states`` and ``/clock``
-  each tick. Commands are interpolated to 1 kHz within the joint velocity, acceleration and jerk
-  limits by ruckig on a phase-locked grid of control periods (:mod:`sim_bridge.command_stream`):
-  a period without a command coasts at constant velocity; when the newest command is older than
-  ``command_timeout`` (its header stamp, in simulation time, against the simulation clock; an
-  unstamped command or one stamped far ahead of the simulation clock — a wall-clock stamp —
+* real time (default): a thread paced by the monotonic clock at ``joint_state_rate`` (500 Hz:
+  every 2 ms) advances the physics to the wall clock (1 kHz steps; a bridge that falls more than
+  0.1 s behind lets the simulation clock slow down instead of jumping) and publishes
+  ``/joint_states`` each tick, ``/clock`` at ``clock_rate``. Commands are interpolated to 1 kHz
+  within the joint velocity, acceleration and jerk limits (quintic segments, ruckig beyond the
+  limits) on a phase-locked grid of control periods (:mod:`sim_bridge.command_stream`): a period
+  without a command coasts; a command that missed its boundary runs over the rest of its period;
+  when the newest command is older than ``command_timeout`` (its header stamp, in simulation
+  time, against the simulation clock; an unstamped command or one stamped far ahead of the
+  simulation clock — a wall-clock stamp —
   counts from when it was received) the bridge *brakes*: a jerk-limited stop, all joints
   together, at ``brake_acceleration_scale`` of the joint acceleration limits.
-* sync (lockstep): every valid command advances exactly one control period (ruckig from the
-  current target to the command, or with ``interpolation: hold`` the in-process evaluation's
+* sync (lockstep): every valid command advances exactly one control period (the interpolation
+  of real time from the current target to the command, or with ``interpolation: hold`` the in-process evaluation's
   held-acceleration interpolation of :meth:`Simulator.step`, for bit-exact experiments), then the
   state is published once. Until the first command (and again after a reset) the current state
   is republished at 2 Hz with an unchanged stamp so that a lockstep controller can start; a
@@ -41,6 +43,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
+import time
 from collections.abc import Sequence
 
 import numpy as np
@@ -74,6 +78,11 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/sim_bridge.yaml):
   interpolation      sync mode: 'ruckig' (jerk-limited, default) or 'hold' (the in-process
                      evaluation's held acceleration, bit-exact); real time always uses ruckig
   marker_rate        [Hz] /sim/markers rate (default 10)
+  command_convention how the commands were integrated: 'semi_implicit' (default, this package's
+                     controllers: dq is the period's average velocity) or 'exact' (the state at
+                     the command's time)
+  clock_rate         [Hz] real time: /clock rate, at most joint_state_rate (default 100; every
+                     subscriber with use_sim_time handles each /clock message)
 """
 
 
@@ -112,7 +121,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         to_pose_stamped,
     )
     from sim_bridge.command_stream import CommandStream, StreamConfig
-    from sim_bridge.interpolator import InterpolatorLimits, JointInterpolator
+    from sim_bridge.interpolator import InterpolatorLimits, JointInterpolator, velocity_lead
     from sim_bridge.markers import GOAL_ID, scene_markers
     from sim_bridge.simulator import Simulator, StepResult
 
@@ -141,6 +150,11 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 "interpolation", "ruckig", desc("sync mode: 'ruckig' or 'hold'")).value)
             marker_rate = float(self.declare_parameter(
                 "marker_rate", 10.0, desc("[Hz] /sim/markers rate", 0.1, 1000.0)).value)
+            convention = str(self.declare_parameter(
+                "command_convention", "semi_implicit",
+                desc("how commands were integrated: 'semi_implicit' (this package's controllers) or 'exact'")).value)
+            clock_rate = float(self.declare_parameter(
+                "clock_rate", 100.0, desc("[Hz] real time: /clock rate, at most joint_state_rate", 1.0, 1000.0)).value)
             if self.interpolation not in ("ruckig", "hold"):
                 raise ConfigError(f"interpolation must be 'ruckig' or 'hold', got '{self.interpolation}'",
                                   field="interpolation")
@@ -155,7 +169,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             lim = self.sim.panda_cfg.limits
             interp = JointInterpolator(
                 InterpolatorLimits(np.asarray(lim.velocity), np.asarray(lim.acceleration), np.asarray(lim.jerk)),
-                self.h, brake_acceleration_scale=brake)
+                self.h, brake_acceleration_scale=brake,
+                velocity_lead=velocity_lead(convention, self.sim.config.control_period))
             self.stream = CommandStream(interp, StreamConfig(period_steps=self.sim.substeps, timestep=self.h,
                                                              timeout=timeout))
             self.max_catchup = max(1, round(0.1 / self.h))  #: [steps] beyond this the sim clock slows down
@@ -176,6 +191,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             self.create_service(Trigger, "~/reset", self.on_reset)
 
             self.steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.lock = threading.Lock()  #: simulator + command stream: real-time thread vs callbacks
+            self.running = True
+            self.clock_every = max(1, round(rate / clock_rate))  #: publish /clock every k-th tick
+            self.n_ticks = 0
             self.t_offset = 0.0  # [s] simulation time before the last reset (the clock never goes back)
             self.n_dropped = 0  # invalid commands
             self.lag_steps = 0  # physics steps given up to stay near real time (the sim clock slowed)
@@ -185,7 +204,12 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 self.idle = True  # republish the state until the first command
                 self.create_timer(0.5, self.on_idle, clock=self.steady)
             else:
-                self.create_timer(1.0 / rate, self.on_tick, clock=self.steady)
+                # The 500 Hz loop runs in its own thread, paced by the monotonic clock: a 2 ms rclpy
+                # timer costs about a third of a core in executor overhead alone on this machine.
+                # The executor thread keeps the 50 Hz commands, goals and services.
+                self.tick_period = 1.0 / rate
+                self.rt_thread = threading.Thread(target=self.run_real_time, name="sim_bridge_rt", daemon=True)
+                self.rt_thread.start()
             self.create_timer(1.0, self.publish_diagnostics, clock=self.steady)
             self.get_logger().info(
                 f"sim_bridge: object '{self.sim.object.name}', start '{self.start}', "
@@ -198,7 +222,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             return self.t_offset + self.sim.time
 
         def wall(self) -> float:
-            return self.steady.now().nanoseconds * 1e-9
+            return time.monotonic()
 
         def _reset(self) -> StepResult:
             self.t_offset += self.sim.time
@@ -209,9 +233,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             self.publish(res, truth=True)
             return res
 
-        def publish(self, res: StepResult, truth: bool) -> None:
+        def publish(self, res: StepResult, truth: bool, clock: bool = True) -> None:
             t = sec_to_time(self.now())
-            self.pub_clock.publish(ClockMsg(clock=t))
+            if clock:
+                self.pub_clock.publish(ClockMsg(clock=t))
             self.pub_js.publish(to_joint_state(res.q, res.dq, t, self.names, effort=res.tau))
             if truth:
                 self.pub_tray.publish(to_pose_stamped(res.tray_pos, res.tray_quat, "world", t))
@@ -224,6 +249,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                                                      delete_ids=() if self.goal is not None else (GOAL_ID,)))
 
         def publish_diagnostics(self) -> None:
+            with self.lock:
+                self._publish_diagnostics()
+
+        def _publish_diagnostics(self) -> None:
             st = self.stream.stats
             values = {"mode": "sync" if self.sync else "real-time", "commands": st.commands,
                       "consumed": st.consumed, "coasted": st.coasted, "gaps": st.gaps, "dropped_full_queue": st.dropped,
@@ -253,7 +282,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 self.get_logger().warning(
                     f"joint_command stamped {stamp:.3f} s, ahead of the simulation clock "
                     f"{now:.3f} s (use_sim_time?): timing commands by their arrival instead")
-            self.stream.push(q, dq, ddq, stamp)
+            with self.lock:
+                self.stream.push(q, dq, ddq, stamp)
 
         def step_sync(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> None:
             try:
@@ -271,8 +301,24 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             if round(self.sim.time / self.period) % max(1, round(self.marker_every * self.h / self.period)) == 0:
                 self.publish_markers()
 
+        def run_real_time(self) -> None:
+            """Real time: every tick_period, advance the physics to the wall clock and publish."""
+            next_t = time.monotonic()
+            while self.running:
+                next_t += self.tick_period
+                delay = next_t - time.monotonic()
+                if delay > 0.0:
+                    time.sleep(delay)
+                elif delay < -0.1:  # far behind (the machine stalled): restart the pacing
+                    next_t = time.monotonic()
+                try:
+                    with self.lock:
+                        self.on_tick()
+                except Exception as exc:  # keep the simulated robot alive whatever happens
+                    self.get_logger().error(f"real-time tick failed: {exc!r}", throttle_duration_sec=1.0)
+
         def on_tick(self) -> None:
-            """Real time: advance the physics to the wall clock and publish the state."""
+            """Advance the physics to the wall clock and publish the state (caller holds the lock)."""
             n = int((self.wall() - self.wall0) / self.h) - self.stream.steps
             if n <= 0:
                 return
@@ -288,7 +334,9 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 return
             after = self.stream.steps
             period_steps = self.sim.substeps
-            self.publish(self.res, truth=after // period_steps != before // period_steps)
+            self.n_ticks += 1
+            self.publish(self.res, truth=after // period_steps != before // period_steps,
+                         clock=self.n_ticks % self.clock_every == 0)
             if after // self.marker_every != before // self.marker_every:
                 self.publish_markers()
 
@@ -304,7 +352,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
 
         def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
             try:
-                self.res = self._reset()
+                with self.lock:
+                    self.res = self._reset()
             except CvmpcError as exc:
                 response.success, response.message = False, str(exc)
                 return response
@@ -314,7 +363,13 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             self.get_logger().info(response.message)
             return response
 
-    return spin_node("sim_bridge", SimBridge, ros_argv)
+    def stop(node: SimBridge) -> None:
+        node.running = False
+        thread = getattr(node, "rt_thread", None)
+        if thread is not None:
+            thread.join(timeout=1.0)
+
+    return spin_node("sim_bridge", SimBridge, ros_argv, on_exit=stop)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

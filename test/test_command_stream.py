@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from cvmpc_ros.errors import InputError
 from cvmpc_ros.robot.config import load_panda_config
 from sim_bridge.command_stream import CommandStream, StreamConfig
-from sim_bridge.interpolator import BRAKE, COAST, HOLD, InterpolatorLimits, JointInterpolator
+from sim_bridge.interpolator import BRAKE, COAST, HOLD, InterpolatorLimits, JointInterpolator, velocity_lead
 
 H = 0.001  # [s] physics step
 T = 0.02  # [s] control period
@@ -186,3 +187,28 @@ def test_a_late_command_runs_over_the_rest_of_its_segment(limits: InterpolatorLi
     assert np.abs(a_late - a_ok).max() < 0.5, f"{np.abs(a_late - a_ok).max():.2f} rad/s^2"
     end = NS * (n + 1)
     np.testing.assert_allclose(q_late[end], q_ok[end], atol=1e-9)  # back on the same grid and path
+
+
+def test_semi_implicit_commands_need_the_half_period_velocity_lead(limits: InterpolatorLimits) -> None:
+    """Commands integrated by semi-implicit Euler at T (how this package's controllers integrate):
+    with dq + T/2 ddq as the velocity they mean, a constant acceleration is reproduced exactly;
+    taken literally, every period overshoots it about threefold."""
+    a = np.full(7, 2.0)
+    peaks = {}
+    for convention in ("semi_implicit", "exact"):
+        it = JointInterpolator(limits, H, velocity_lead=velocity_lead(convention, T))
+        q, dq = np.zeros(7), np.zeros(7)
+        it.reset(q)
+        # start already moving at a constant acceleration: the state of the continuous motion
+        it.q, it.dq, it.ddq = q.copy(), dq + 0.5 * T * a, a.copy()
+        acc = []
+        for _ in range(20):
+            dq = dq + T * a
+            q = q + T * dq
+            assert it.command(q, dq, a, T)
+            acc.append(it.advance(NS)[2])
+        peaks[convention] = float(np.abs(np.concatenate(acc)).max())
+    assert peaks["semi_implicit"] == pytest.approx(2.0, rel=1e-6)
+    assert peaks["exact"] > 2.5 * 2.0
+    with pytest.raises(InputError, match="semi_implicit, exact"):
+        velocity_lead("midpoint", T)

@@ -187,11 +187,11 @@ def test_real_time_drops_bad_commands_and_brakes_after_timeout(ros: dict[str, An
     t_cmd = states[-1][2]
     _spin_until(ros, lambda: states[-1][2] > t_cmd + 0.4, 5.0, "0.4 s of states after the command")
     moved = states[-1][0][0] - home[0]
-    # ruckig to 0.002 rad, 0.2 rad/s; coasting to the 0.1 s timeout; a jerk-limited stop at
-    # 7.5 rad/s^2 (0.0027 rad): ~0.025 rad
+    # to 0.002 rad, 0.2 rad/s; coasting (10 rad/s^2 kept for 40 ms, to 0.6 rad/s) to the 0.1 s
+    # timeout; a jerk-limited stop at 7.5 rad/s^2 (0.024 rad): ~0.066 rad
     print(f"joint_states at {rate:.0f} Hz (wall), joint 1 moved {moved:.4f} rad, final |dq| "
           f"{np.abs(states[-1][1]).max():.1e} rad/s")
-    assert 0.01 < moved < 0.04
+    assert 0.04 < moved < 0.09
     assert np.abs(states[-1][1]).max() < 1e-2
     dqs = np.array([s[1][0] for s in states[n:]])
     ts = np.array([s[2] for s in states[n:]])

@@ -46,6 +46,10 @@ def register(sub: Any) -> None:
     p.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: from the process id)")
     p.add_argument("--seed", type=int, default=0, help="goal sequence seed")
     p.add_argument("--startup-timeout", type=float, default=90.0, help="[s] wait for the first command")
+    p.add_argument("--pin", choices=("auto", "off"), default="auto",
+                   help="auto (default, with >= 2 CPUs): the controller gets the last CPU to itself, "
+                        "sim_bridge and this process share the others — as on a robot PC, where the "
+                        "robot's own controller is another computer; off: the scheduler decides")
     p.add_argument("--json", type=Path, default=None, help="write the figures here")
     p.set_defaults(func=run)
 
@@ -134,17 +138,26 @@ def run(args: argparse.Namespace) -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     ctx = rclpy.Context()
     load_before = os.getloadavg()
+    cpus = sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else []
+    pin = args.pin == "auto" and len(cpus) >= 2
+    ctl_cpus, rest_cpus = ({cpus[-1]}, set(cpus[:-1])) if pin else (set(cpus), set(cpus))
+
+    def affinity(mask: set[int]) -> Any:
+        return (lambda: os.sched_setaffinity(0, mask)) if pin else None
+
+    if pin:
+        os.sched_setaffinity(0, rest_cpus)  # before rclpy.init: the DDS threads inherit it
     try:
         procs["sim_bridge"] = subprocess.Popen(
             [*_exe("sim_bridge", "sim_bridge.node"), "--ros-args", "--params-file", str(cfg / "sim_bridge.yaml"),
              "-p", "sync:=false", "-p", f"object:={args.object}"],
-            env=env, stdout=files["sim_bridge"], stderr=subprocess.STDOUT)
+            env=env, stdout=files["sim_bridge"], stderr=subprocess.STDOUT, preexec_fn=affinity(rest_cpus))
         procs["controller"] = subprocess.Popen(
             [*_exe("controller", "cvmpc_ros.nodes.controller_node"), "--ros-args", "--params-file",
              str(cfg / "controller.yaml"), "-p", "sync:=false", "-p", "use_sim_time:=true",
              "-p", f"controller:={args.controller}", "-p", f"object:={args.object}",
              "-p", f"torch_threads:={args.torch_threads}"],
-            env=env, stdout=files["controller"], stderr=subprocess.STDOUT)
+            env=env, stdout=files["controller"], stderr=subprocess.STDOUT, preexec_fn=affinity(ctl_cpus))
 
         rclpy.init(context=ctx, domain_id=dom)
         node = rclpy.create_node("bench_realtime", context=ctx)
@@ -157,17 +170,25 @@ def run(args: argparse.Namespace) -> int:
         node.create_subscription(JointTrajectory, "joint_command", lambda _m: arrivals.append(time.perf_counter()),
                                  reliable)
         bridge_diags: list[dict[str, str]] = []
+        diag_t: list[float] = []
 
         def on_diag(m: DiagnosticArray) -> None:
             d = diagnostic_values(m, "controller: waiter controller")
             if d:
                 diags.append(d)
+                diag_t.append(time.perf_counter())
             d = diagnostic_values(m, "sim_bridge: simulated robot")
             if d:
                 bridge_diags.append(d)
 
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, reliable)
-        node.create_subscription(Float64, "/sim/slip", lambda m: slips.append(float(m.data)),  # type: ignore[attr-defined]
+        slip_t: list[float] = []
+
+        def on_slip(m: Float64) -> None:
+            slips.append(float(m.data))  # type: ignore[attr-defined]
+            slip_t.append(time.perf_counter())
+
+        node.create_subscription(Float64, "/sim/slip", on_slip,  # type: ignore[attr-defined]
                                  reliable)
         pub_goal = node.create_publisher(PoseStamped, "/goal_pose", 10)
 
@@ -219,8 +240,11 @@ def run(args: argparse.Namespace) -> int:
             sel = arr[(arr >= t0 + w0) & (arr < t0 + w0 + 10.0)]
             if sel.size > 2:
                 ws_ = period_stats(sel)
+                steps_w = [float(d.get("step_ms_p95", "nan")) for t, d in zip(diag_t, diags, strict=True)
+                           if t0 + w0 <= t < t0 + w0 + 10.0]
                 windows.append({"from_s": float(w0), "p95_ms": ws_["p95_ms"], "max_ms": ws_["max_ms"],
-                                "share_over_limit": ws_["share_over_limit"]})
+                                "share_over_limit": ws_["share_over_limit"],
+                                "controller_step_ms_p95": max(steps_w, default=math.nan)})
         d_run = diags[n_diag0:]
         t_flush = time.monotonic() + 1.5  # the bridge's counters after the measured window (1 Hz)
         nb = len(bridge_diags)
@@ -254,6 +278,13 @@ def run(args: argparse.Namespace) -> int:
             "tracking_error_rad_max": max((float(d.get("tracking_error_rad_max", "nan")) for d in d_run),
                                           default=math.nan),
             "max_slip_mm": float(max(slips) * 1e3) if slips else float("nan"),
+            # [s] since the start of the measurement: when the slip first exceeded 2 cm (the success
+            # limit), and every controller status change
+            "slip_over_2cm_at_s": next((t - t0 for t, v in zip(slip_t, slips, strict=True) if v > 0.02 and t >= t0),
+                                       None),
+            "status_changes": [(round(t - t0, 2), d.get("status", ""), d.get("reason", ""))
+                               for i, (t, d) in enumerate(zip(diag_t, diags, strict=True))
+                               if t >= t0 and (i == 0 or d.get("status") != diags[i - 1].get("status"))],
             "bridge": {k: b_count(k) for k in ("commands", "consumed", "late", "gaps", "coasted",
                                                 "dropped_full_queue", "phase_shifts", "brakes")}
                       | {"lag_ms": float(b_last.get("lag_ms", "nan"))},
@@ -262,6 +293,8 @@ def run(args: argparse.Namespace) -> int:
             "loadavg_before": list(load_before),
             "loadavg_after": list(os.getloadavg()),
             "torch_threads": args.torch_threads,
+            "cpu_pinning": ({"controller": sorted(ctl_cpus), "sim_bridge_and_bench": sorted(rest_cpus)}
+                            if pin else "off"),
         }
         ok = stats["p95_ms"] <= PERIOD_LIMIT_MS
         print(f"joint_command periods over {wall:.1f} s ({stats['n_periods']} periods, "
@@ -281,7 +314,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  sim_bridge: {b['consumed']} of {b['commands']} commands used, {b['late']} late (run over the "
               f"rest of their period), {b['gaps']} periods coasted over, {b['dropped_full_queue']} dropped, "
               f"{b['phase_shifts']} phase corrections, {b['brakes']} brakes, real-time lag {b['lag_ms']:.0f} ms")
-        print("  p95 per 10 s: " + ", ".join(f"{w['p95_ms']:.1f}" for w in windows) + " ms")
+        print("  p95 per 10 s: " + ", ".join(f"{w['p95_ms']:.1f}" for w in windows) + " ms; controller step p95 "
+              + ", ".join(f"{w['controller_step_ms_p95']:.1f}" for w in windows) + " ms")
         print(f"  CPU [cores]: sim_bridge {cpu['sim_bridge']:.2f}, controller {cpu['controller']:.2f}, "
               f"bench {cpu['bench']:.2f}, other processes {cpu['other_processes']:.2f} of {os.cpu_count()}; "
               f"load average {load_before[0]:.2f} before, {result['loadavg_after'][0]:.2f} after")
@@ -298,6 +332,8 @@ def run(args: argparse.Namespace) -> int:
         for f in files.values():
             f.close()
         rclpy.try_shutdown(context=ctx)
+        if pin:
+            os.sched_setaffinity(0, set(cpus))
         if old_range is None:
             os.environ.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
         else:

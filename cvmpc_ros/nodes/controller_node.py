@@ -72,7 +72,8 @@ A named waiter controller as a ROS 2 node (node name 'controller').
 
 Subscribes:
   /joint_states      sensor_msgs/JointState     measured q, dq of panda_joint1..7 (best-effort,
-                                                sensor-data QoS, depth 1; reliable in sync mode)
+                                                sensor-data QoS, depth 1, the newest taken once per
+                                                tick; sync mode: reliable, every state)
   /goal_pose         geometry_msgs/PoseStamped  tray goal position, frame 'world' (world_frame);
                                                 the orientation is not used (the tray is kept level)
 Publishes:
@@ -190,6 +191,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             threads = int(self.declare_parameter("torch_threads", 1, threads_desc).value)
 
             torch.set_num_threads(threads)
+            # Denormal floats (|x| < 1e-38, e.g. decaying noise or tiny cost gradients) make some CPU
+            # kernels tens of times slower: flushing them to zero halves the step's p99 on this
+            # machine without changing a result that matters (test_controller checks outcomes).
+            torch.set_flush_denormal(True)
             from cvmpc_ros.control.spec import load_controller_spec
 
             has_values = load_controller_spec(name).value_ensemble is not None
@@ -221,7 +226,20 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             js_qos = reliable if sync else QoSProfile(
                 depth=1, reliability=qos_profile_sensor_data.reliability,
                 durability=qos_profile_sensor_data.durability, history=qos_profile_sensor_data.history)
-            self.create_subscription(JointState, "/joint_states", self.on_joint_state, js_qos)
+            if sync:
+                self.create_subscription(JointState, "/joint_states", self.on_joint_state, js_qos)
+                self._js_sub = None
+            else:
+                # Real time needs only the newest state, once per tick: it is *taken* from a depth-1
+                # reader at the tick (a node that no executor spins) instead of waking the executor
+                # for each of the bridge's 500 states a second (rclpy's per-callback overhead would
+                # cost the MPC a tenth of a core).
+                import rclpy
+
+                self._reader = rclpy.create_node(f"{self.get_name()}_state_reader", context=self.context,
+                                                 start_parameter_services=False, enable_rosout=False)
+                self._js_sub = self._reader.create_subscription(JointState, "/joint_states", lambda _m: None,
+                                                                js_qos)
             self.create_subscription(PoseStamped, "/goal_pose", self.on_goal, reliable)
             self.create_service(SetBool, "~/enable", self.on_enable)
             self.create_timer(1.0, self.publish_diagnostics, clock=self.steady)
@@ -340,6 +358,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             whatever the step's duration), then compute the next one. A computed command is sent
             only if the states are still fresh and nothing halted or disabled the loop since;
             otherwise it is undone and the loop's answer (a brake) goes out at once."""
+            self.take_joint_state()
             now, ts = self.t_now(), self.t_steady()
             try:
                 pending, self.pending = self.pending, None
@@ -360,6 +379,16 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                                         throttle_duration_sec=1.0)
             self.status_changed()
 
+        def take_joint_state(self) -> None:
+            """Real time: the newest joint state, if one arrived since the last tick."""
+            sub = self._js_sub
+            if sub is None:
+                return
+            with sub.handle:
+                got = sub.handle.take_message(sub.msg_type, sub.raw)
+            if got is not None:
+                self.on_joint_state(got[0])
+
         def on_watchdog(self) -> None:
             self.loop.check(self.t_now(), self.t_steady())
             self.status_changed()
@@ -371,7 +400,12 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 f"{self.get_name()}: waiter controller", level, message, values,
                 stamp=sec_to_time(max(self.t_now(), 0.0)), hardware_id="panda"))
 
-    return spin_node("controller", ControllerNode, ros_argv)
+    def destroy_reader(node: Any) -> None:
+        reader = getattr(node, "_reader", None)
+        if reader is not None:
+            reader.destroy_node()
+
+    return spin_node("controller", ControllerNode, ros_argv, on_exit=destroy_reader)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
