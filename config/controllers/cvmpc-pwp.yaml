@@ -25,8 +25,10 @@ value_ensemble:
   obs: vel_acc_rot          # the observation set this controller expects; a model on another is refused
   kind: value_ensemble
   members: 80               # K: the first K members of the model
-  lam: 20.0                # lambda, the pessimism temperature (paper: 20)
+  lam: 2.0                  # lambda, the pessimism temperature (paper: 20; see README: on our value
+                            #   scale 2 with weight 10 -- the same weight / lambda as 20 / 100 -- was best
+                            #   on goal seed 0 and held-out seed 1, scripts/eval-pessimism.sh)
   pessimism: pwp
-  weight: 100.0
+  weight: 10.0              # Eq. 2 has no lambda prefactor: the term's strength is weight / lambda (5)
   stride: 4                 # V at every 4th horizon step (x 4): a quarter of the ensemble cost, for 50 Hz on 2 CPU cores
   chunk: 128                # states per batched ensemble pass (fastest on this CPU)
