@@ -86,14 +86,8 @@ class ControlLoop:
     """
 
     def __init__(self, controller: Any, cfg: LoopConfig):
-        import torch
-
-        from cvmpc_ros.robot.kinematics import TrayKinematics
-
         self.ctl = controller
         self.cfg = cfg
-        self._torch = torch
-        self.kin = TrayKinematics(controller.panda, dtype=torch.float64)
         self.enabled = True
         self.latest: _State | None = None
         self.bad_state: tuple[str, float] | None = None  #: (reason, steady time) of a newer invalid state
@@ -350,11 +344,13 @@ class ControlLoop:
                 and np.array_equal(ddq, last.ddq):  # holding still: the same tray state
             return Tick(q=q, dq=dq, ddq=ddq, p=last.p, R=last.R, v=last.v, w=last.w, a=last.a, alpha=last.alpha,
                         stepped=stepped, step_ms=step_ms)
-        torch = self._torch
-        st = self.kin(torch.from_numpy(np.ascontiguousarray(q)), torch.from_numpy(np.ascontiguousarray(dq)),
-                      torch.from_numpy(np.ascontiguousarray(ddq)))
-        self._last_tick = Tick(q=q, dq=dq, ddq=ddq, p=st.p.numpy(), R=st.R.numpy(), v=st.v.numpy(), w=st.w.numpy(),
-                               a=st.a.numpy(), alpha=st.alpha.numpy(), stepped=stepped, step_ms=step_ms)
+        # one state: Pinocchio (~30 us) rather than the batched torch recursion (~1 ms of small ops);
+        # the two agree to 1e-14 (test_kinematics)
+        st = self.ctl.panda.tray_state(np.ascontiguousarray(q, dtype=np.float64),
+                                       np.ascontiguousarray(dq, dtype=np.float64),
+                                       np.ascontiguousarray(ddq, dtype=np.float64))
+        self._last_tick = Tick(q=q, dq=dq, ddq=ddq, p=st["p"], R=st["R"], v=st["v"], w=st["w"], a=st["a"],
+                               alpha=st["alpha"], stepped=stepped, step_ms=step_ms)
         return self._last_tick
 
     def tracking_error(self, s: _State) -> float:
