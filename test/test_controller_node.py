@@ -73,6 +73,27 @@ def test_loop_rejects_goals_brakes_on_stale_states_and_resumes(loop: Any) -> Non
     ahead = loop.tick(t, t)
     assert ahead is not None and loop.still_valid(snap, t + 0.02, t + 0.02)
     assert not loop.still_valid(snap, t + 0.08, t + 0.08)
+    # the step's plan for the next periods (sent if the next steps overrun): chained like the
+    # controller's own commands (semi-implicit Euler at 20 ms), within the limits, and computed
+    # without touching the loop's target or the safety filter's memory
+    before = (loop.ctl.q_target.copy(), loop.ctl.dq_target.copy(), loop.ctl.safety.ddq_prev.copy())
+    chain = loop.prepare_fallback(ahead)
+    assert len(chain) == 3
+    q_prev, dq_prev = ahead.q, ahead.dq
+    for fb, after in chain:
+        np.testing.assert_allclose(fb.dq, dq_prev + 0.02 * fb.ddq, atol=1e-12)
+        np.testing.assert_allclose(fb.q, q_prev + 0.02 * fb.dq, atol=1e-12)
+        assert np.all(np.abs(fb.ddq) <= a_max + 1e-9) and not fb.stepped
+        np.testing.assert_array_equal(after[0], fb.q)
+        q_prev, dq_prev = fb.q, fb.dq
+    for x, y in zip(before, (loop.ctl.q_target, loop.ctl.dq_target, loop.ctl.safety.ddq_prev), strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert loop.prepare_fallback(None) == []
+    # adopting the first fallback in place of the computed command continues from it
+    snap2 = loop.snapshot()
+    loop.adopt_fallback(snap2, chain[0][1])
+    np.testing.assert_array_equal(loop.ctl.q_target, chain[0][0].q)
+    assert loop.stats.fallbacks == 1
     loop.restore(snap)
     np.testing.assert_array_equal(loop.ctl.q_target, q)
     np.testing.assert_array_equal(loop.ctl.dq_target, dq)

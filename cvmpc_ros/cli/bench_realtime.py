@@ -275,6 +275,7 @@ def run(args: argparse.Namespace) -> int:
             "windows_10s": windows,
             "stale_halts": int(last.get("stale_halts", "0")),
             "reanchors": int(last.get("reanchors", "0")),
+            "fallbacks": int(last.get("fallbacks", "0")),
             "tracking_error_rad_max": max((float(d.get("tracking_error_rad_max", "nan")) for d in d_run),
                                           default=math.nan),
             "max_slip_mm": float(max(slips) * 1e3) if slips else float("nan"),
@@ -309,7 +310,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  controller's own publish period: p95 up to {result['controller_publish_period_ms_p95_max']:.2f} "
               f"ms (4 s windows; the rest of the period jitter is delivery to this process)")
         print(f"  controller re-anchored to the measured state {result['reanchors']} times (max |q - q_target| "
-              f"{result['tracking_error_rad_max']:.3f} rad)")
+              f"{result['tracking_error_rad_max']:.3f} rad); {result['fallbacks']} periods sent from the previous "
+              f"step's plan (the step overran)")
         b = result["bridge"]
         print(f"  sim_bridge: {b['consumed']} of {b['commands']} commands used, {b['late']} late (run over the "
               f"rest of their period), {b['gaps']} periods coasted over, {b['dropped_full_queue']} dropped, "

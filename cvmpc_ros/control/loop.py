@@ -75,6 +75,7 @@ class _Stats:
     state_age_ms: deque[float] = field(default_factory=lambda: deque(maxlen=100))
     tracking_dev: deque[float] = field(default_factory=lambda: deque(maxlen=100))  #: [rad] max |q - q_target|
     reanchors: int = 0
+    fallbacks: int = 0  #: real time: periods sent from the previous step's plan (the step overran)
 
 
 class ControlLoop:
@@ -132,6 +133,44 @@ class ControlLoop:
     def restore(self, snap: tuple[int, Any, Any, np.ndarray, Any]) -> None:
         """Undo the target update of a computed command that is not sent."""
         _, self.ctl.q_target, self.ctl.dq_target, self.ctl.safety.ddq_prev, self.ctl.safety.last = snap
+
+    def prepare_fallback(self, tick: Tick | None, periods: int = 3
+                         ) -> list[tuple[Tick, tuple[Any, Any, np.ndarray, Any]]]:
+        """The commands for the ``periods`` periods after ``tick`` (just computed by an MPC step),
+        from the step's own plan: the optimizer's next actions, chained through a copy of the
+        safety filter. Real time sends them while later steps overrun their periods, so that the
+        command stream has no gap.
+
+        Returns [(fallback tick, the target and filter state after it)], empty when ``tick`` was not
+        an MPC step (braking, holding); the chain stops where a command would need a position clamp.
+        """
+        ctl = self.ctl
+        if tick is None or not tick.stepped or ctl.q_target is None or ctl.dq_target is None:
+            return []
+        saved = (ctl.safety.ddq_prev.copy(), ctl.safety.last)
+        plan = ctl.mppi.mean[:periods].detach().to("cpu").double().numpy()
+        q, dq = ctl.q_target, ctl.dq_target
+        out: list[tuple[Tick, tuple[Any, Any, np.ndarray, Any]]] = []
+        try:
+            for ddq in plan:
+                cmd = ctl.safety(q, dq, ddq)
+                if cmd.rejected or "position" in cmd.reason or \
+                        not all(np.all(np.isfinite(x)) for x in (cmd.q, cmd.dq, cmd.ddq)):
+                    break
+                out.append((self._tick(cmd.q, cmd.dq, cmd.ddq, stepped=False),
+                            (cmd.q, cmd.dq, ctl.safety.ddq_prev.copy(), ctl.safety.last)))
+                q, dq = cmd.q, cmd.dq
+        finally:
+            ctl.safety.ddq_prev, ctl.safety.last = saved
+            self._last_tick = None  # _tick caches for holding still; these are not the current target
+        return out
+
+    def adopt_fallback(self, snap: tuple[int, Any, Any, np.ndarray, Any],
+                       after: tuple[Any, Any, np.ndarray, Any]) -> None:
+        """A fallback was sent instead of the command computed after ``snap``: continue from it."""
+        self.restore(snap)
+        self.ctl.q_target, self.ctl.dq_target, self.ctl.safety.ddq_prev, self.ctl.safety.last = after
+        self.stats.fallbacks += 1
 
     @property
     def halted(self) -> bool:
@@ -410,6 +449,7 @@ class ControlLoop:
             "invalid_joint_states": self.stats.bad_states,
             "tracking_error_rad_max": max(self.stats.tracking_dev, default=0.0),
             "reanchors": self.stats.reanchors,
+            "fallbacks": self.stats.fallbacks,
         }
         why = self.last_rejection if status == REJECTED_GOAL else self.reason
         message = f"{status}: {why}" if why else status

@@ -46,7 +46,10 @@ testable without a ROS graph; the node only converts messages and owns timers an
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+import threading
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -103,6 +106,8 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/controller.yaml):
   world_frame        frame goals must be in (default 'world')
   device             torch device (default 'cpu')
   torch_threads      torch intra-op threads (default 1)
+  fallback_margin    [s] real time: when no command went out this long after a period's start (the
+                     MPC step overran), send the previous step's planned next command (default 0.002)
   use_sim_time       standard ROS parameter: true with sim_bridge (its /clock stamps everything)
 """
 
@@ -246,9 +251,24 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             if sync:
                 self.create_timer(0.05, self.on_watchdog, clock=self.steady)
             else:
-                self.create_timer(1.0 / self.rate, self.on_timer, clock=self.steady)
+                self.period = 1.0 / self.rate
+                self.timer = self.create_timer(self.period, self.on_timer, clock=self.steady)
+                self.out_lock = threading.Lock()  #: what was sent for which period: main vs fallback thread
+                self.grid0: float | None = None  #: [s] steady time of period 0 of the timer's grid
+                self.sent_slot = -1  #: the last period a command was sent for
+                #: period -> [(command, state after it, the command it continues)]
+                self.fallbacks: dict[int, list[tuple[Tick, Any, Tick | None]]] = {}
+                self.last_sent: Tick | None = None  #: what went out for sent_slot
+                self.fb_sent: tuple[int, Tick, Any] | None = None  #: a fallback the thread sent, to adopt
+                self.fallback_margin = float(p("fallback_margin", 0.002,
+                                               "[s] real time: send the plan's next command this late", 0.0))
+                self.running = True
+                sys.setswitchinterval(0.0005)  # the fallback thread gets the GIL within 0.5 ms
+                self.fb_thread = threading.Thread(target=self.run_fallback, name="controller_fallback",
+                                                  daemon=True)
+                self.fb_thread.start()
             self._last_status = ""
-            self.pending: tuple[Tick, Any] | None = None  #: real time: the next command, computed ahead
+            self.pending: tuple[Tick, Any, int] | None = None  #: real time: (next command, snapshot, its period)
             self.get_logger().info(
                 f"controller '{name}' believing '{obj}'{f' mu {mu:g}' if mu > 0 else ''}, "
                 f"{'sync (a step per joint state)' if sync else f'{self.rate:g} Hz timer'}, "
@@ -272,18 +292,28 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             self.status_changed()
 
         def publish(self, tk: Tick) -> None:
+            self.send(tk)
+            self.loop.published(self.t_steady(), tk)
+
+        def send(self, tk: Tick) -> None:
+            """The command and the commanded tray state on their topics (no loop bookkeeping)."""
             # never publish a non-finite value: the loop guarantees it, this asserts it
             for x in (tk.q, tk.dq, tk.ddq, tk.p, tk.R, tk.v, tk.w, tk.a, tk.alpha):
                 assert np.all(np.isfinite(x)), "non-finite command"
             t = max(self.t_now(), 0.0)
-            if self.loop.cfg.sync and self.loop.latest is not None:
+            latest = self.loop.latest
+            if self.loop.cfg.sync and latest is not None:
                 # lockstep: the command answers the newest state, at its simulation time (the /clock
                 # message of that step may not have been processed yet)
-                t = self.loop.latest.stamp
+                t = latest.stamp
+            elif latest is not None and 0.0 <= self.t_steady() - latest.t_recv < 0.25:
+                # real time: the robot's time now, from the newest joint state's stamp (taken at most a
+                # period ago); the node clock only moves when the executor gets to /clock, which it
+                # does not while an MPC step runs, and a stamp that old reads as a stale command
+                t = max(t, latest.stamp + (self.t_steady() - latest.t_recv))
             stamp = sec_to_time(max(t, 0.0))
             self.pub_cmd.publish(to_joint_trajectory(tk.q, tk.dq, tk.ddq, self.names, stamp=stamp,
                                                      time_from_start=1.0 / self.rate))
-            self.loop.published(self.t_steady(), tk)
             wf = self.world_frame
             self.pub_pose.publish(to_pose_stamped(tk.p, rotation_to_quat_wxyz(tk.R), wf, stamp))
             self.pub_twist.publish(to_twist_stamped(tk.v, tk.w, wf, stamp))
@@ -354,30 +384,98 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             return response
 
         def on_timer(self) -> None:
-            """Real time: publish the command computed in the previous tick (fixed output timing,
-            whatever the step's duration), then compute the next one. A computed command is sent
-            only if the states are still fresh and nothing halted or disabled the loop since;
-            otherwise it is undone and the loop's answer (a brake) goes out at once."""
+            """Real time: send the command computed in the previous tick (fixed output timing,
+            whatever the step's duration), then compute the next one and its fallback. A computed
+            command is sent only if the states are still fresh and nothing halted or disabled the
+            loop since; otherwise it is undone and the loop's answer (a brake) goes out at once. If
+            the step overran and the fallback thread already covered this period with the previous
+            step's plan, the late command is undone and the loop continues from the fallback."""
             self.take_joint_state()
             now, ts = self.t_now(), self.t_steady()
+            slot = self.slot_now(ts)
             try:
                 pending, self.pending = self.pending, None
-                if pending is not None and self.loop.still_valid(pending[1], now, ts):
-                    self.publish(pending[0])
-                else:
-                    if pending is not None:
-                        self.loop.restore(pending[1])
-                    tk = self.loop.tick(now, ts)
-                    if tk is not None:
-                        self.publish(tk)
+                with self.out_lock:
+                    covered, self.fb_sent = self.fb_sent, None
+                if covered is not None:
+                    _, fb_tick, after = covered
+                    snap = pending[1] if pending is not None else self.loop.snapshot()
+                    self.loop.adopt_fallback(snap, after)
+                    self.loop.published(ts, fb_tick)
+                    pending = None
+                with self.out_lock:
+                    done = self.sent_slot >= slot
+                if not done:
+                    if pending is not None and pending[2] == slot and self.loop.still_valid(pending[1], now, ts):
+                        self.send_for(slot, pending[0])
+                    else:
+                        if pending is not None:
+                            self.loop.restore(pending[1])
+                        tk = self.loop.tick(now, ts)
+                        if tk is not None:
+                            self.send_for(slot, tk)
                 snap = self.loop.snapshot()
                 tk = self.loop.tick(now, ts)
-                self.pending = None if tk is None else (tk, snap)
+                self.pending = None if tk is None else (tk, snap, slot + 1)
+                chain = self.loop.prepare_fallback(tk)
+                with self.out_lock:  # each valid only if its predecessor is what went out the period before
+                    base: Tick | None = tk
+                    for i, (fb_tick, after) in enumerate(chain):
+                        self.fallbacks.setdefault(slot + 2 + i, []).append((fb_tick, after, base))
+                        base = fb_tick
+                    for old_slot in [k for k in self.fallbacks if k <= self.sent_slot]:
+                        del self.fallbacks[old_slot]
             except Exception as exc:  # keep the node alive: no command this period (the robot brakes)
                 self.pending = None
+                with self.out_lock:
+                    self.fallbacks.clear()
                 self.get_logger().error(f"control step failed, nothing published: {exc!r}",
                                         throttle_duration_sec=1.0)
             self.status_changed()
+
+        def slot_now(self, ts: float) -> int:
+            """Index of the timer period this tick belongs to (the timer's grid, steady clock)."""
+            left = self.timer.time_until_next_call()
+            grid = ts + (left * 1e-9 if left is not None else 0.0) - self.period
+            if self.grid0 is None:
+                with self.out_lock:
+                    self.grid0 = grid
+            assert self.grid0 is not None
+            return round((grid - self.grid0) / self.period)
+
+        def send_for(self, slot: int, tk: Tick) -> None:
+            """Send ``tk`` for ``slot`` (main thread)."""
+            with self.out_lock:
+                if self.sent_slot >= slot:
+                    return
+                self.sent_slot = slot
+                self.last_sent = tk
+                self.send(tk)
+            self.loop.published(self.t_steady(), tk)
+
+        def run_fallback(self) -> None:
+            """Fallback thread: ``fallback_margin`` after each period's start, if nothing was sent for
+            it (the MPC step of the main thread overran), send the previous step's planned command."""
+            margin = self.fallback_margin
+            while self.running:
+                with self.out_lock:
+                    grid0 = self.grid0
+                if grid0 is None:
+                    time.sleep(0.01)
+                    continue
+                now = time.monotonic()
+                j = math.floor((now - grid0 - margin) / self.period) + 1
+                time.sleep(max(grid0 + j * self.period + margin - time.monotonic(), 0.0))
+                with self.out_lock:
+                    if self.sent_slot != j - 1:
+                        continue  # sent already, or the period before went out without a plan
+                    for fb_tick, after, base in self.fallbacks.get(j, []):
+                        if base is self.last_sent:  # the plan continues what went out before
+                            self.sent_slot = j
+                            self.last_sent = fb_tick
+                            self.fb_sent = (j, fb_tick, after)
+                            self.send(fb_tick)
+                            break
 
         def take_joint_state(self) -> None:
             """Real time: the newest joint state, if one arrived since the last tick."""
@@ -401,6 +499,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 stamp=sec_to_time(max(self.t_now(), 0.0)), hardware_id="panda"))
 
     def destroy_reader(node: Any) -> None:
+        node.running = False
         reader = getattr(node, "_reader", None)
         if reader is not None:
             reader.destroy_node()
