@@ -152,6 +152,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
     from trajectory_msgs.msg import JointTrajectory
 
     from cvmpc_ros.control.factory import make_controller
+    from cvmpc_ros.control.output_schedule import OutputSchedule
     from cvmpc_ros.errors import CvmpcError
     from cvmpc_ros.nodes.conversions import (
         joint_state_to_arrays,
@@ -253,13 +254,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             else:
                 self.period = 1.0 / self.rate
                 self.timer = self.create_timer(self.period, self.on_timer, clock=self.steady)
-                self.out_lock = threading.Lock()  #: what was sent for which period: main vs fallback thread
+                self.schedule: OutputSchedule[Tick] = OutputSchedule()  #: shared with the fallback thread
                 self.grid0: float | None = None  #: [s] steady time of period 0 of the timer's grid
-                self.sent_slot = -1  #: the last period a command was sent for
-                #: period -> [(command, state after it, the command it continues)]
-                self.fallbacks: dict[int, list[tuple[Tick, Any, Tick | None]]] = {}
-                self.last_sent: Tick | None = None  #: what went out for sent_slot
-                self.fb_sent: tuple[int, Tick, Any] | None = None  #: a fallback the thread sent, to adopt
                 self.fallback_margin = float(p("fallback_margin", 0.002,
                                                "[s] real time: send the plan's next command this late", 0.0))
                 self.running = True
@@ -385,27 +381,25 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
 
         def on_timer(self) -> None:
             """Real time: send the command computed in the previous tick (fixed output timing,
-            whatever the step's duration), then compute the next one and its fallback. A computed
-            command is sent only if the states are still fresh and nothing halted or disabled the
-            loop since; otherwise it is undone and the loop's answer (a brake) goes out at once. If
-            the step overran and the fallback thread already covered this period with the previous
-            step's plan, the late command is undone and the loop continues from the fallback."""
+            whatever the step's duration), then compute the next one and its fallback plan. A
+            computed command is sent only if the states are still fresh and nothing halted or
+            disabled the loop since; otherwise it is undone and the loop's answer (a brake) goes
+            out at once. If the step overran and the fallback thread covered periods with the
+            previous step's plan, the late command is undone and the loop continues from there."""
             self.take_joint_state()
             now, ts = self.t_now(), self.t_steady()
             slot = self.slot_now(ts)
+            sched = self.schedule
             try:
                 pending, self.pending = self.pending, None
-                with self.out_lock:
-                    covered, self.fb_sent = self.fb_sent, None
+                covered = sched.take_covered()
                 if covered is not None:
                     _, fb_tick, after = covered
                     snap = pending[1] if pending is not None else self.loop.snapshot()
                     self.loop.adopt_fallback(snap, after)
                     self.loop.published(ts, fb_tick)
                     pending = None
-                with self.out_lock:
-                    done = self.sent_slot >= slot
-                if not done:
+                if not sched.covered(slot):
                     if pending is not None and pending[2] == slot and self.loop.still_valid(pending[1], now, ts):
                         self.send_for(slot, pending[0])
                     else:
@@ -417,18 +411,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 snap = self.loop.snapshot()
                 tk = self.loop.tick(now, ts)
                 self.pending = None if tk is None else (tk, snap, slot + 1)
-                chain = self.loop.prepare_fallback(tk)
-                with self.out_lock:  # each valid only if its predecessor is what went out the period before
-                    base: Tick | None = tk
-                    for i, (fb_tick, after) in enumerate(chain):
-                        self.fallbacks.setdefault(slot + 2 + i, []).append((fb_tick, after, base))
-                        base = fb_tick
-                    for old_slot in [k for k in self.fallbacks if k <= self.sent_slot]:
-                        del self.fallbacks[old_slot]
+                sched.add_plan(slot + 2, self.loop.prepare_fallback(tk), base=tk)
             except Exception as exc:  # keep the node alive: no command this period (the robot brakes)
                 self.pending = None
-                with self.out_lock:
-                    self.fallbacks.clear()
+                sched.clear_plans()
                 self.get_logger().error(f"control step failed, nothing published: {exc!r}",
                                         throttle_duration_sec=1.0)
             self.status_changed()
@@ -438,44 +424,26 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             left = self.timer.time_until_next_call()
             grid = ts + (left * 1e-9 if left is not None else 0.0) - self.period
             if self.grid0 is None:
-                with self.out_lock:
-                    self.grid0 = grid
-            assert self.grid0 is not None
+                self.grid0 = grid
             return round((grid - self.grid0) / self.period)
 
         def send_for(self, slot: int, tk: Tick) -> None:
-            """Send ``tk`` for ``slot`` (main thread)."""
-            with self.out_lock:
-                if self.sent_slot >= slot:
-                    return
-                self.sent_slot = slot
-                self.last_sent = tk
-                self.send(tk)
-            self.loop.published(self.t_steady(), tk)
+            """Send ``tk`` for ``slot`` (main thread), unless the period is covered already."""
+            if self.schedule.claim(slot, tk, self.send):
+                self.loop.published(self.t_steady(), tk)
 
         def run_fallback(self) -> None:
             """Fallback thread: ``fallback_margin`` after each period's start, if nothing was sent for
             it (the MPC step of the main thread overran), send the previous step's planned command."""
             margin = self.fallback_margin
             while self.running:
-                with self.out_lock:
-                    grid0 = self.grid0
+                grid0 = self.grid0
                 if grid0 is None:
                     time.sleep(0.01)
                     continue
-                now = time.monotonic()
-                j = math.floor((now - grid0 - margin) / self.period) + 1
+                j = math.floor((time.monotonic() - grid0 - margin) / self.period) + 1
                 time.sleep(max(grid0 + j * self.period + margin - time.monotonic(), 0.0))
-                with self.out_lock:
-                    if self.sent_slot != j - 1:
-                        continue  # sent already, or the period before went out without a plan
-                    for fb_tick, after, base in self.fallbacks.get(j, []):
-                        if base is self.last_sent:  # the plan continues what went out before
-                            self.sent_slot = j
-                            self.last_sent = fb_tick
-                            self.fb_sent = (j, fb_tick, after)
-                            self.send(fb_tick)
-                            break
+                self.schedule.due_fallback(j, self.send)
 
         def take_joint_state(self) -> None:
             """Real time: the newest joint state, if one arrived since the last tick."""
