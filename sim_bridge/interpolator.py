@@ -272,7 +272,12 @@ class JointInterpolator:
             self.ddq = np.zeros(self.nq)
 
     def _advance_by(self, dt: float) -> None:
-        """Move ``dt`` (< one step) into the freshly planned coast."""
+        """Move ``dt`` (< one step) into the freshly planned coast. A coast that keeps the
+        acceleration is sampled on the step grid from the segment's end (at most ``dt`` late);
+        only a ruckig coast is evaluated at ``dt`` (``_traj`` is then the coast's, not the
+        segment's)."""
+        if self._poly is not None:
+            return
         if self.mode != COAST or not np.isfinite(self._t):
             self.q = self.q + dt * self.dq
             return

@@ -212,3 +212,16 @@ def test_semi_implicit_commands_need_the_half_period_velocity_lead(limits: Inter
     assert peaks["exact"] > 2.5 * 2.0
     with pytest.raises(InputError, match="semi_implicit, exact"):
         velocity_lead("midpoint", T)
+
+
+def test_a_ruckig_segment_ending_in_an_acceleration_coasts_on_without_a_jump(limits: InterpolatorLimits) -> None:
+    """A command the quintic cannot reach in 20 ms (ruckig) that ends with an acceleration: the
+    coast after it continues from its end (it once restarted from the segment's start)."""
+    it = JointInterpolator(limits, H)
+    it.reset(np.zeros(7))
+    assert it.command(np.full(7, 0.05), np.full(7, 0.5), np.full(7, 2.0), T)
+    assert it.n_ruckig == 1
+    q, dq, _ = it.advance(400)
+    steps = np.abs(np.diff(q, axis=0))
+    assert np.all(steps <= limits.velocity * H * (1 + 1e-6)), f"a {steps.max():.4f} rad step in 1 ms"
+    assert np.all(np.abs(dq) <= limits.velocity)
