@@ -166,11 +166,12 @@ class ControlLoop:
         return out
 
     def adopt_fallback(self, snap: tuple[int, Any, Any, np.ndarray, Any],
-                       after: tuple[Any, Any, np.ndarray, Any]) -> None:
-        """A fallback was sent instead of the command computed after ``snap``: continue from it."""
+                       after: tuple[Any, Any, np.ndarray, Any], periods: int = 1) -> None:
+        """Planned commands went out for ``periods`` periods instead of the command computed after
+        ``snap``: continue from the last of them (``after``: the target and filter state after it)."""
         self.restore(snap)
         self.ctl.q_target, self.ctl.dq_target, self.ctl.safety.ddq_prev, self.ctl.safety.last = after
-        self.stats.fallbacks += 1
+        self.stats.fallbacks += periods
 
     @property
     def halted(self) -> bool:

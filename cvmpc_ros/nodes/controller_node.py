@@ -256,6 +256,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 self.timer = self.create_timer(self.period, self.on_timer, clock=self.steady)
                 self.schedule: OutputSchedule[Tick] = OutputSchedule()  #: shared with the fallback thread
                 self.grid0: float | None = None  #: [s] steady time of period 0 of the timer's grid
+                self._fallbacks_seen = 0  #: schedule.fallbacks_sent at the last hand-over
                 self.fallback_margin = float(p("fallback_margin", 0.002,
                                                "[s] real time: send the plan's next command this late", 0.0))
                 self.running = True
@@ -396,7 +397,9 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 if covered is not None:
                     _, fb_tick, after = covered
                     snap = pending[1] if pending is not None else self.loop.snapshot()
-                    self.loop.adopt_fallback(snap, after)
+                    n_sent = sched.fallbacks_sent  # each period sent from a plan counts, not each hand-over
+                    self.loop.adopt_fallback(snap, after, periods=n_sent - self._fallbacks_seen)
+                    self._fallbacks_seen = n_sent
                     self.loop.published(ts, fb_tick)
                     pending = None
                 if not sched.covered(slot):
