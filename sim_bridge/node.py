@@ -175,6 +175,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                                                              timeout=timeout))
             self.max_catchup = max(1, round(0.1 / self.h))  #: [steps] beyond this the sim clock slows down
             self.marker_every = max(1, round(1.0 / (marker_rate * self.h)))  #: [steps]
+            self.marker_periods = max(1, round(self.marker_every / self.sim.substeps))  #: sync: [periods]
             tsz = self.sim.panda_cfg.tray.size
             self.tray_size = (float(tsz[0]), float(tsz[1]), float(tsz[2]))
             self.goal: np.ndarray | None = None
@@ -298,7 +299,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 self.get_logger().warning(f"step failed: {exc}", throttle_duration_sec=1.0)
                 return
             self.publish(self.res, truth=True)
-            if round(self.sim.time / self.period) % max(1, round(self.marker_every * self.h / self.period)) == 0:
+            if round(self.sim.time / self.period) % self.marker_periods == 0:
                 self.publish_markers()
 
         def run_real_time(self) -> None:
