@@ -119,13 +119,9 @@ class CommandStream:
         into = float(self._seg_len - self._seg_left)  # [steps] where in the current segment it arrived
         if self._coast_run > 0 and len(self.queue) == 1 and self._seg_left >= self.cfg.min_late_steps:
             # the command this segment waited for: run it over the rest of the segment
-            q_, dq_, ddq_, _ = self.queue.popleft()
-            self.stats.consumed += 1
             self.stats.late += 1
             self._coast_run = 0
-            if not self.interp.command(q_, dq_, ddq_, self._seg_left * self.cfg.timestep):
-                self.stats.infeasible += 1
-                self.interp.coast()
+            self._start_next(self._seg_left)
             return  # a late arrival says nothing about the phase of the on-time ones
         g = self.cfg.phase_gain
         self._phase = into if self._phase is None else (1.0 - g) * self._phase + g * into
@@ -161,15 +157,10 @@ class CommandStream:
             self._phase -= shift
             self.stats.phase_shifts += 1
         self._seg_len = self._seg_left = length
-        duration = length * cfg.timestep
         if self.queue:
-            q, dq, ddq, _ = self.queue.popleft()
-            self.stats.consumed += 1
             self.stats.gaps += self._coast_run
             self._coast_run = 0
-            if not self.interp.command(q, dq, ddq, duration):
-                self.stats.infeasible += 1
-                self.interp.coast()
+            self._start_next(length)
             return
         if self.time - self.last_cmd_time > cfg.timeout:
             if self.interp.mode not in (BRAKE, HOLD):
@@ -181,3 +172,12 @@ class CommandStream:
             self.stats.coasted += 1
             self._coast_run += 1
         self.interp.coast()
+
+    def _start_next(self, steps: int) -> None:
+        """Head for the oldest queued command, reaching it in ``steps`` physics steps (coast if
+        the interpolator finds no trajectory)."""
+        q, dq, ddq, _ = self.queue.popleft()
+        self.stats.consumed += 1
+        if not self.interp.command(q, dq, ddq, steps * self.cfg.timestep):
+            self.stats.infeasible += 1
+            self.interp.coast()
