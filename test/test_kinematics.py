@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from cvmpc_ros.control.costs.manipulability import yoshikawa
 from cvmpc_ros.robot.kinematics import TrayKinematics, tilt_angle
 
 N_STATES = 1000
@@ -55,6 +56,11 @@ def test_leading_shapes_and_broadcast(panda, rng) -> None:  # type: ignore[no-un
     assert float(st0.v.abs().max()) == 0.0
     p, R = kin.pose(torch.tensor(q))
     assert torch.allclose(p, flat.p) and torch.allclose(R, flat.R)
+    # one recursion for both: the same state as forward(), the same Jacobian as jacobian()
+    st, J = kin.forward_with_jacobian(torch.tensor(q).reshape(4, 6, 7), torch.tensor(dq).reshape(4, 6, 7),
+                                      torch.tensor(ddq).reshape(4, 6, 7))
+    assert J.shape == (4, 6, 6, 7) and torch.allclose(st.alpha.reshape(-1, 3), flat.alpha)
+    assert torch.allclose(J.reshape(-1, 6, 7), kin.jacobian(torch.tensor(q)))
     with pytest.raises(ValueError, match="last dimension 7"):
         kin(torch.zeros(3, 6), torch.zeros(3, 6), torch.zeros(3, 6))
 
@@ -88,3 +94,22 @@ def test_home_configurations_level_and_well_conditioned(panda) -> None:  # type:
         margin = float(np.min(np.minimum(q.numpy() - panda.q_lower, panda.q_upper - q.numpy())))
         assert tilt < 1e-3, f"home '{name}' tray tilt {np.degrees(tilt):.4f} deg"
         assert manip > 0.05 and margin > 0.5, f"home '{name}': manipulability {manip:.3f}, margin {margin:.2f}"
+
+
+def test_yoshikawa_is_sqrt_det_jjt(panda, rng) -> None:  # type: ignore[no-untyped-def]
+    """The Gram-Schmidt manipulability equals sqrt(det(J J^T)) (numpy, float64), near singularities
+    (elbow or wrist straight) included, and is 0 for a rank-deficient J."""
+    q, _, _ = _random_states(panda, rng, 300)
+    q[:50, 3] = -1e-3  # elbow near straight (just inside its limit)
+    q[50:100, 5] = 1e-3  # wrist near straight
+    kin = TrayKinematics(panda, dtype=torch.float64)
+    J = kin.jacobian(torch.tensor(q))
+    ref = np.sqrt(np.clip(np.linalg.det(J.numpy() @ J.numpy().transpose(0, 2, 1)), 0.0, None))
+    ours = yoshikawa(J.reshape(30, 10, 6, 7)).reshape(-1).numpy()
+    assert ref.min() < 1e-2 < ref.max()
+    np.testing.assert_allclose(ours, ref, rtol=1e-9, atol=1e-12)
+    J32 = J.float()
+    np.testing.assert_allclose(yoshikawa(J32).double().numpy(), ref, rtol=0, atol=1e-6)
+    dep = J[:5].clone()
+    dep[:, 5] = 2.0 * dep[:, 4] - dep[:, 0]  # a row that is a combination of two others
+    assert float(yoshikawa(dep).abs().max()) < 1e-12

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from cvmpc_ros.control.vector_ops import norm
 from cvmpc_ros.objects import ObjectSpec
 from cvmpc_ros.robot.kinematics import TrayState
 
@@ -129,7 +130,7 @@ class FrictionConeModel:
     def violation(self, tray: TrayState) -> torch.Tensor:
         """(...,) [-] summed cone violation over the contacts, in units of the object's weight."""
         F = self.contact_forces(tray)
-        ft = torch.linalg.vector_norm(F[..., :2], dim=-1)
+        ft = norm(F[..., :2])
         fn = F[..., 2]
         v = torch.relu(ft - self.mu * fn) + torch.relu(-fn)
         return v.sum(-1) / self.weight

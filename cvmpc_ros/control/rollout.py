@@ -60,9 +60,8 @@ class PandaRollout:
         self.t = torch.cumsum(self.dt, 0)
         H = len(dts)
         self.horizon = H
-        # Lower-triangular integrators: (H, H) with L[h, k] = dt_k for k <= h.
-        tri = torch.tril(torch.ones(H, H, dtype=dt, device=dev))
-        self._int = tri * self.dt.unsqueeze(0)
+        # Semi-implicit Euler: dq_h = dq0 + sum_{k <= h} dt_k ddq_k, q_h = q0 + sum_{k <= h} dt_k dq_k.
+        self._dt_col = self.dt.unsqueeze(-1)  # (H, 1)
         self.action_dim = kinematics.nq
         lim = acc_limit.to(dtype=dt, device=dev)
         self.action_bounds = (-lim, lim)
@@ -72,8 +71,9 @@ class PandaRollout:
         self, q0: torch.Tensor, dq0: torch.Tensor, ddq: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """(q, dq), each (N, H, nq), from (nq,) start and (N, H, nq) accelerations."""
-        dq = dq0 + torch.einsum("hk,nkj->nhj", self._int, ddq)
-        q = q0 + torch.einsum("hk,nkj->nhj", self._int, dq)
+        dt = self._dt_col  # (H, 1)
+        dq = dq0 + torch.cumsum(ddq * dt, dim=1)
+        q = q0 + torch.cumsum(dq * dt, dim=1)
         return q, dq
 
     def trajectory(self, state: RolloutState, actions: torch.Tensor) -> RolloutTrajectory:

@@ -11,6 +11,13 @@ Recursion (world frame, link i-1 -> joint i at the child origin, offset r = R_{i
     z_i = R_{i-1} M_i axis_i
     alpha_i = alpha_{i-1} + z_i ddq_i + (w_{i-1} x z_i) dq_i
     w_i = w_{i-1} + z_i dq_i
+
+Layout: inside the recursion the M = prod(...) states are the *last* axis: a vector is (5, M),
+its rows x, y, z, x, y (so the shifted rows of a cross product are slices), a rotation is stored
+transposed, (3, 3, M). Every op then runs over M contiguous values, and all that joint i needs
+from R_{i-1} is one (11, 3) @ (3, 3 M) matmul. With the states first, (..., 3), and
+batched 3x3 products the same recursion ran about 4x slower on a CPU (small-tensor dispatch and
+unvectorised inner dimensions of 3). Results are returned states first, (..., 3).
 """
 
 from __future__ import annotations
@@ -87,11 +94,15 @@ class TrayKinematics:
         def t(x: np.ndarray | list[np.ndarray]) -> torch.Tensor:
             return torch.as_tensor(np.asarray(x), dtype=dtype, device=self.device)
 
-        self._p = t(p_list)  # (nq, 3) joint origin in parent joint frame
-        self._axis = t(a_list)  # (nq, 3)
-        self._k0, self._k1, self._k2 = t(k0), t(k1), t(k2)  # (nq, 3, 3)
-        self._tray_p = t(np.array(frame.placement.translation))  # (3,)
-        self._tray_R = t(np.array(frame.placement.rotation))  # (3, 3)
+        # What joint i needs from its parent's rotation R_{i-1}, as one block B_i (3, 11):
+        #   R_{i-1} B_i = [offset r_i = R p_i | axis z_i = R Rp axis | R Rp | R Rp K | R Rp K^2],
+        # the last three the Rodrigues terms of R_i (the axis is invariant under its own rotation).
+        # Stored transposed (11, 3), as the recursion multiplies it from the left onto (3, M) rows.
+        blocks = [np.concatenate([p_list[i][:, None], (k0[i] @ a_list[i])[:, None], k0[i], k1[i], k2[i]], axis=1)
+                  for i in range(self.nq)]
+        self._blocks_t = t([b.T for b in blocks])  # (nq, 11, 3)
+        tray_p, tray_R = np.array(frame.placement.translation), np.array(frame.placement.rotation)
+        self._tray_t = t(np.concatenate([tray_p[:, None], tray_R], axis=1).T)  # (4, 3): [p | R]^T
 
     def _check(self, q: torch.Tensor) -> None:
         if q.shape[-1] != self.nq:
@@ -100,7 +111,7 @@ class TrayKinematics:
     def forward(self, q: torch.Tensor, dq: torch.Tensor, ddq: torch.Tensor) -> TrayState:
         """Tray state for (q, dq, ddq), each (..., nq) [rad, rad/s, rad/s^2]."""
         self._check(q)
-        state, _, _ = self._recurse(q, dq, ddq, need_axes=False)
+        state, _ = self._recurse(q, dq, ddq, need_jacobian=False)
         return state
 
     __call__ = forward
@@ -115,69 +126,112 @@ class TrayKinematics:
         """(..., 6, nq) world-aligned tray Jacobian [linear; angular] at q (..., nq)."""
         self._check(q)
         zeros = torch.zeros_like(q)
-        state, z, origins = self._recurse(q, zeros, zeros, need_axes=True)
-        lin = torch.linalg.cross(z, state.p.unsqueeze(-2) - origins, dim=-1)  # (..., nq, 3)
-        return torch.cat([lin, z], dim=-1).transpose(-1, -2)
+        _, jac = self._recurse(q, zeros, zeros, need_jacobian=True)
+        assert jac is not None
+        return jac
 
     def forward_with_jacobian(
         self, q: torch.Tensor, dq: torch.Tensor, ddq: torch.Tensor
     ) -> tuple[TrayState, torch.Tensor]:
         """Tray state and (..., 6, nq) Jacobian in one recursion."""
         self._check(q)
-        state, z, origins = self._recurse(q, dq, ddq, need_axes=True)
-        lin = torch.linalg.cross(z, state.p.unsqueeze(-2) - origins, dim=-1)
-        return state, torch.cat([lin, z], dim=-1).transpose(-1, -2)
+        state, jac = self._recurse(q, dq, ddq, need_jacobian=True)
+        assert jac is not None
+        return state, jac
+
+    # ------------------------------------------------------------ recursion, states last (see module doc)
+    def _joint(self, Rt: torch.Tensor | None, i: int, s: torch.Tensor, c1: torch.Tensor
+               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Joint i from its parent's rotation, transposed (3, 3, M) (None for the base: identity):
+        the offset r_i (5, M) and world axis z_i (5, M), row-padded, and the joint's rotation,
+        transposed (3, 3, M), for sin q_i and 1 - cos q_i (M,)."""
+        bt = self._blocks_t[i]  # (11, 3)
+        if Rt is None:
+            C = bt.unsqueeze(-1)  # (11, 3, 1): R = I
+            r, z = _pad(C[0]).expand(5, s.shape[0]), _pad(C[1]).expand(5, s.shape[0])
+        else:
+            C = (bt @ Rt.view(3, -1)).view(11, 3, -1)  # (11, 3, M): one matmul for all states
+            r, z = _pad(C[0]), _pad(C[1])
+        Ri = torch.addcmul(torch.addcmul(C[2:5], s, C[5:8]), c1, C[8:11])
+        return r, z, Ri
 
     def _chain(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        shape = q.shape[:-1]
-        R = torch.eye(3, dtype=q.dtype, device=q.device).expand(*shape, 3, 3)
-        p = torch.zeros(*shape, 3, dtype=q.dtype, device=q.device)
-        s, c1 = torch.sin(q), 1.0 - torch.cos(q)
-        for i in range(self.nq):
-            p = p + (R @ self._p[i].unsqueeze(-1)).squeeze(-1)
-            Rj = self._k0[i] + s[..., i, None, None] * self._k1[i] + c1[..., i, None, None] * self._k2[i]
-            R = R @ Rj
-        p = p + (R @ self._tray_p.unsqueeze(-1)).squeeze(-1)
-        return R @ self._tray_R, p
+        shape = tuple(q.shape[:-1])
+        qt = _states_last(q, shape, self.nq)
+        s, c1 = torch.sin(qt), 1.0 - torch.cos(qt)
+        r, _, Rt = self._joint(None, 0, s[0], c1[0])
+        p = r
+        for i in range(1, self.nq):
+            r, _, Rt = self._joint(Rt, i, s[i], c1[i])
+            p = p + r
+        C = (self._tray_t @ Rt.view(3, -1)).view(4, 3, -1)  # [R p_tray | (R R_tray)^T]
+        return _rot_out(C[1:], shape), _vec_out(p[:3] + C[0], shape)
 
     def _recurse(
-        self, q: torch.Tensor, dq: torch.Tensor, ddq: torch.Tensor, need_axes: bool
-    ) -> tuple[TrayState, torch.Tensor, torch.Tensor]:
-        shape = torch.broadcast_shapes(q.shape, dq.shape, ddq.shape)[:-1]
-        q = q.expand(*shape, self.nq)
-        dq = dq.expand(*shape, self.nq)
-        ddq = ddq.expand(*shape, self.nq)
-        zero3 = torch.zeros(*shape, 3, dtype=q.dtype, device=q.device)
-        R = torch.eye(3, dtype=q.dtype, device=q.device).expand(*shape, 3, 3)
-        p, v, a, w, alpha = zero3, zero3, zero3, zero3, zero3
-        s, c1 = torch.sin(q), 1.0 - torch.cos(q)
-        zs, ps = [], []
-        cross = torch.linalg.cross
-        for i in range(self.nq):
-            r = (R @ self._p[i].unsqueeze(-1)).squeeze(-1)
-            wr = cross(w, r, dim=-1)
-            v = v + wr
-            a = a + cross(alpha, r, dim=-1) + cross(w, wr, dim=-1)
+        self, q: torch.Tensor, dq: torch.Tensor, ddq: torch.Tensor, need_jacobian: bool
+    ) -> tuple[TrayState, torch.Tensor | None]:
+        shape = tuple(torch.broadcast_shapes(q.shape, dq.shape, ddq.shape)[:-1])
+        nq = self.nq
+        qt, dqt, ddqt = (_states_last(x, shape, nq) for x in (q, dq, ddq))
+        s, c1 = torch.sin(qt), 1.0 - torch.cos(qt)
+        # joint 0: the base is at rest (v = a = w = alpha = 0 before it)
+        r, z, Rt = self._joint(None, 0, s[0], c1[0])
+        p = r.clone()
+        v = a = torch.zeros_like(p[:3])
+        alpha, w = z * ddqt[0], z * dqt[0]
+        zs, ps = [z], [p]
+        for i in range(1, nq):
+            r, z, Rt_next = self._joint(Rt, i, s[i], c1[i])
+            wr = _pad(_cross(w, r))
+            v = v + wr[:3]
+            a = a + _cross(alpha, r) + _cross(w, wr)
             p = p + r
-            Rj = self._k0[i] + s[..., i, None, None] * self._k1[i] + c1[..., i, None, None] * self._k2[i]
-            # The axis is invariant under its own rotation: z = R_{i-1} Rp axis.
-            z = (R @ (self._k0[i] @ self._axis[i]).unsqueeze(-1)).squeeze(-1)
-            alpha = alpha + z * ddq[..., i, None] + cross(w, z, dim=-1) * dq[..., i, None]
-            w = w + z * dq[..., i, None]
-            R = R @ Rj
-            if need_axes:
-                zs.append(z)
-                ps.append(p)
-        r = (R @ self._tray_p.unsqueeze(-1)).squeeze(-1)
-        wr = cross(w, r, dim=-1)
-        v = v + wr
-        a = a + cross(alpha, r, dim=-1) + cross(w, wr, dim=-1)
+            alpha = torch.addcmul(torch.addcmul(alpha, z, ddqt[i]), _pad(_cross(w, z)), dqt[i])
+            w = torch.addcmul(w, z, dqt[i])
+            Rt = Rt_next
+            zs.append(z)
+            ps.append(p)
+        C = (self._tray_t @ Rt.view(3, -1)).view(4, 3, -1)  # [R p_tray | (R R_tray)^T]
+        r = _pad(C[0])
+        wr = _pad(_cross(w, r))
+        v = v + wr[:3]
+        a = a + _cross(alpha, r) + _cross(w, wr)
         p = p + r
-        R = R @ self._tray_R
-        state = TrayState(p=p, R=R, v=v, w=w, a=a, alpha=alpha)
-        if not need_axes:
-            return state, zero3, zero3
-        return state, torch.stack(zs, dim=-2), torch.stack(ps, dim=-2)
+        state = TrayState(p=_vec_out(p, shape), R=_rot_out(C[1:], shape), v=_vec_out(v, shape),
+                          w=_vec_out(w, shape), a=_vec_out(a, shape), alpha=_vec_out(alpha, shape))
+        if not need_jacobian:
+            return state, None
+        Z = torch.stack(zs, dim=1)  # (5, nq, M) joint axes
+        lin = _cross(Z, p.unsqueeze(1) - torch.stack(ps, dim=1))  # (3, nq, M): z_i x (p - o_i)
+        jac = torch.cat([lin, Z[:3]], dim=0).permute(2, 0, 1).reshape(*shape, 6, nq)
+        return state, jac
+
+
+# Helpers of the states-last layout. A 3-vector is stored as its rows [x, y, z, x, y] (5, M), so
+# that both cyclic shifts of a cross product are plain slices (no copies).
+def _states_last(x: torch.Tensor, shape: tuple[int, ...], nq: int) -> torch.Tensor:
+    """(..., nq) -> (nq, M)."""
+    return x.expand(*shape, nq).reshape(-1, nq).T
+
+
+def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """a x b (3, ...) of row-padded vectors (5, ...)."""
+    return a[1:4] * b[2:5] - a[2:5] * b[1:4]
+
+
+def _pad(c: torch.Tensor) -> torch.Tensor:
+    """(3, ...) -> row-padded (5, ...)."""
+    return torch.cat([c, c[:2]], dim=0)
+
+
+def _vec_out(x: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
+    """(3 or 5, M) -> (..., 3)."""
+    return x[:3].T.reshape(*shape, 3)
+
+
+def _rot_out(rt: torch.Tensor, shape: tuple[int, ...]) -> torch.Tensor:
+    """Transposed rotations (3, 3, M) -> (..., 3, 3)."""
+    return rt.permute(2, 1, 0).reshape(*shape, 3, 3)
 
 
 def tilt_angle(R: torch.Tensor) -> torch.Tensor:

@@ -8,6 +8,7 @@ from typing import ClassVar
 import torch
 
 from cvmpc_ros.control.trajectory import RolloutTrajectory
+from cvmpc_ros.control.vector_ops import norm
 
 
 @dataclass(frozen=True)
@@ -31,7 +32,7 @@ class GoalCost:
         self.cfg = cfg
 
     def __call__(self, traj: RolloutTrajectory) -> torch.Tensor:
-        d = torch.linalg.vector_norm(traj.tray.p - traj.goal, dim=-1)  # (N, H)
+        d = norm(traj.tray.p - traj.goal)  # (N, H)
         c = self.cfg.weight * d
         if self.cfg.terminal_weight:
             c[:, -1] = c[:, -1] + self.cfg.terminal_weight * d[:, -1]

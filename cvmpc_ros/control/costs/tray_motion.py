@@ -8,6 +8,7 @@ from typing import ClassVar
 import torch
 
 from cvmpc_ros.control.trajectory import RolloutTrajectory
+from cvmpc_ros.control.vector_ops import norm
 
 
 @dataclass(frozen=True)
@@ -26,8 +27,8 @@ class TrayVelocityCost:
         self.cfg = cfg
 
     def __call__(self, traj: RolloutTrajectory) -> torch.Tensor:
-        v = torch.linalg.vector_norm(traj.tray.v, dim=-1)
-        w = torch.linalg.vector_norm(traj.tray.w, dim=-1)
+        v = norm(traj.tray.v)
+        w = norm(traj.tray.w)
         over = torch.relu(v - self.cfg.linear_limit).square() + torch.relu(w - self.cfg.angular_limit).square()
         return self.cfg.weight * v.square() + self.cfg.limit_weight * over
 
