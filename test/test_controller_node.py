@@ -67,12 +67,12 @@ def test_loop_rejects_goals_brakes_on_stale_states_and_resumes(loop: Any) -> Non
         tk = loop.tick(t, t)
         q, dq = tk.q, tk.dq
     assert loop.status == cn.MOVING and tk.stepped and np.abs(dq).max() > 0.05
-    # real time computes one period ahead: a command computed before the states went stale is
-    # invalid and undone (the brake then starts from the last *sent* target)
-    snap = loop.snapshot()
+    # real time computes each command from the one that goes out before it: the target state after
+    # a command, and rebasing onto it, continue the stream exactly
+    sent_state = loop.target_state()
+    assert loop.will_step(t, t) and not loop.will_step(t + 0.08, t + 0.08)  # stale by then
     ahead = loop.tick(t, t)
-    assert ahead is not None and loop.still_valid(snap, t + 0.02, t + 0.02)
-    assert not loop.still_valid(snap, t + 0.08, t + 0.08)
+    assert ahead is not None and ahead.stepped
     # the step's plan for the next periods (sent if the next steps overrun): chained like the
     # controller's own commands (semi-implicit Euler at 20 ms), within the limits, and computed
     # without touching the loop's target or the safety filter's memory
@@ -89,14 +89,15 @@ def test_loop_rejects_goals_brakes_on_stale_states_and_resumes(loop: Any) -> Non
     for x, y in zip(before, (loop.ctl.q_target, loop.ctl.dq_target, loop.ctl.safety.ddq_prev), strict=True):
         np.testing.assert_array_equal(x, y)
     assert loop.prepare_fallback(None) == []
-    # adopting the first fallback in place of the computed command continues from it
-    snap2 = loop.snapshot()
-    loop.adopt_fallback(snap2, chain[0][1])
+    # the first planned command went out instead of the next step's: continue from it
+    loop.rebase(chain[0][1])
     np.testing.assert_array_equal(loop.ctl.q_target, chain[0][0].q)
-    assert loop.stats.fallbacks == 1
-    loop.restore(snap)
+    np.testing.assert_array_equal(loop.ctl.safety.ddq_prev, chain[0][1][2])
+    loop.rebase(sent_state)  # nothing of `ahead` went out: back to what did
     np.testing.assert_array_equal(loop.ctl.q_target, q)
     np.testing.assert_array_equal(loop.ctl.dq_target, dq)
+    loop.check(t + 0.08, t + 0.08)  # the states went stale: halted
+    assert loop.status == cn.HALTED_STALE and not loop.will_step(t, t)
     loop.on_joint_state(q, dq, t, t)  # fresh again (the stale check above halted the loop)
     assert loop.on_goal(np.array([0.5, 0.2, 0.45]), "world") == ""
     tk = loop.tick(t, t)

@@ -18,7 +18,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -163,12 +163,20 @@ def run(args: argparse.Namespace) -> int:
         node = rclpy.create_node("bench_realtime", context=ctx)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
-        arrivals: list[float] = []
+        arrivals: list[float] = []  #: [s] when the middleware received each joint_command (its timestamp)
+        callback_t: list[float] = []  #: [s] when this process's executor handed it over (perf_counter)
         diags: list[dict[str, str]] = []
         slips: list[float] = []
         reliable = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-        node.create_subscription(JointTrajectory, "joint_command", lambda _m: arrivals.append(time.perf_counter()),
-                                 reliable)
+        def on_command(_m: JointTrajectory, info: dict[str, Any]) -> None:
+            callback_t.append(time.perf_counter())
+            # the middleware's receipt time (system clock, taken by the DDS receive thread): free of
+            # this process's own executor latency; perf_counter when the middleware gives none
+            rx = int(info.get("received_timestamp", 0))
+            arrivals.append(time.perf_counter() + (rx * 1e-9 - time.time()) if rx > 0 else callback_t[-1])
+
+        # (a callback of two arguments gets the message info; rclpy's annotation knows only one)
+        node.create_subscription(JointTrajectory, "joint_command", cast(Any, on_command), reliable)
         bridge_diags: list[dict[str, str]] = []
         diag_t: list[float] = []
 
@@ -215,6 +223,7 @@ def run(args: argparse.Namespace) -> int:
         busy0 = _machine_busy_seconds()
         t0 = time.perf_counter()
         i0 = len(arrivals)
+        ic0 = len(callback_t)
         n_diag0 = len(diags)
         nb0 = max(len(bridge_diags) - 1, 0)
         next_goal = t0
@@ -235,6 +244,7 @@ def run(args: argparse.Namespace) -> int:
         cpu["other_processes"] = max((_machine_busy_seconds() - busy0) / wall - sum(cpu.values()), 0.0)
         arr = np.array(arrivals[i0:])
         stats = period_stats(arr)
+        stats_cb = period_stats(np.array(callback_t[ic0:]))
         windows = []
         for w0 in np.arange(0.0, wall, 10.0):
             sel = arr[(arr >= t0 + w0) & (arr < t0 + w0 + 10.0)]
@@ -263,13 +273,16 @@ def run(args: argparse.Namespace) -> int:
             "seconds": wall,
             "goal_every_s": args.goal_every,
             "goals": goals,
-            "periods": stats,
+            "periods": stats,  # by the middleware's receipt timestamps
+            "periods_by_callback": stats_cb,  # by when this process's executor ran the callback
             "controller_step_ms_median": float(last.get("step_ms_median", "nan")),
             "controller_step_ms_p95": float(last.get("step_ms_p95", "nan")),
             "controller_loop_rate_hz": float(last.get("loop_rate_hz", "nan")),
-            # the controller's own publish times (steady clock, last 200 periods = 4 s, worst window)
+            # the controller's own publish times (steady clock, last 200 periods = 4 s, worst window;
+            # windows that reach back before the measurement, into the start-up, left out)
             "controller_publish_period_ms_p95_max": max(
-                (float(d.get("publish_period_ms_p95", "nan")) for d in d_run), default=math.nan),
+                (float(d.get("publish_period_ms_p95", "nan")) for t, d in zip(diag_t, diags, strict=True)
+                 if t >= t0 + 4.5), default=math.nan),
             "joint_state_age_ms_max": max((float(d.get("state_age_ms_max", "nan")) for d in d_run), default=math.nan),
             "statuses_seen": sorted(set(statuses)),
             "windows_10s": windows,
@@ -303,6 +316,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"  median {stats['median_ms']:.2f} ms   p95 {stats['p95_ms']:.2f} ms   p99 {stats['p99_ms']:.2f} ms   "
               f"max {stats['max_ms']:.2f} ms   > {PERIOD_LIMIT_MS:g} ms: {stats['share_over_limit'] * 100:.2f} %   "
               f"[{'OK' if ok else 'MISSED'}: target p95 <= {PERIOD_LIMIT_MS:g} ms]")
+        print(f"  (by receipt at the middleware; by this process's callbacks: p95 {stats_cb['p95_ms']:.2f} ms, "
+              f"max {stats_cb['max_ms']:.2f} ms)")
         print(f"  controller step (diagnostics): median {result['controller_step_ms_median']:.2f} ms, "
               f"p95 {result['controller_step_ms_p95']:.2f} ms; statuses {', '.join(result['statuses_seen'])}; "
               f"stale halts {result['stale_halts']} (max joint-state age "

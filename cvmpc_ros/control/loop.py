@@ -14,6 +14,10 @@ from typing import Any
 
 import numpy as np
 
+#: the command stream's state after a command: (q target (nq,) [rad], dq target (nq,) [rad/s] — None
+#: before the first —, the safety filter's previous ddq (nq,) [rad/s^2] and its last command)
+TargetState = tuple[Any, Any, np.ndarray, Any]
+
 #: Status codes of the diagnostics.
 IDLE = "idle"
 MOVING = "moving"
@@ -120,22 +124,28 @@ class ControlLoop:
         self.motion, self.reason = motion, reason
 
     # ------------------------------------------------------------ computing one period ahead
-    def snapshot(self) -> tuple[int, Any, Any, np.ndarray, Any]:
-        """What a step changes in the command stream (target, safety filter memory), to undo an unsent one."""
+    def target_state(self) -> TargetState:
+        """The command stream's state after the last computed command (the controller's target and
+        the safety filter's memory): what the next command continues."""
         ctl = self.ctl
-        return (self.epoch, None if ctl.q_target is None else ctl.q_target.copy(),
+        return (None if ctl.q_target is None else ctl.q_target.copy(),
                 None if ctl.dq_target is None else ctl.dq_target.copy(), ctl.safety.ddq_prev.copy(), ctl.safety.last)
 
-    def still_valid(self, snap: tuple[int, Any, Any, np.ndarray, Any], now: float, t_steady: float) -> bool:
-        """Whether a command computed after ``snap`` may still be sent: fresh states, no halt or disable since."""
-        return not self.check(now, t_steady) and snap[0] == self.epoch
+    def rebase(self, state: TargetState) -> None:
+        """Continue from ``state`` (a :meth:`target_state`, or the state after a planned command):
+        real time computes each command from the one that goes out before it."""
+        self.ctl.q_target, self.ctl.dq_target, ddq_prev, self.ctl.safety.last = state
+        self.ctl.safety.ddq_prev = ddq_prev.copy()
 
-    def restore(self, snap: tuple[int, Any, Any, np.ndarray, Any]) -> None:
-        """Undo the target update of a computed command that is not sent."""
-        _, self.ctl.q_target, self.ctl.dq_target, self.ctl.safety.ddq_prev, self.ctl.safety.last = snap
+    def will_step(self, now: float, t_steady: float) -> bool:
+        """Whether :meth:`tick` now would run an MPC step (fresh states, a goal, enabled, not halted),
+        rather than brake or hold — a brake is cheap and goes out at once."""
+        if self.latest is None or self.stale_reason(now, t_steady, record=False):
+            return False
+        return self.enabled and not self.halted and (self.goal is not None or self.new_goal is not None)
 
     def prepare_fallback(self, tick: Tick | None, periods: int = 3
-                         ) -> list[tuple[Tick, tuple[Any, Any, np.ndarray, Any]]]:
+                         ) -> list[tuple[Tick, TargetState]]:
         """The commands for the ``periods`` periods after ``tick`` (just computed by an MPC step),
         from the step's own plan: the optimizer's next actions, chained through a copy of the
         safety filter. Real time sends them while later steps overrun their periods, so that the
@@ -150,7 +160,7 @@ class ControlLoop:
         saved = (ctl.safety.ddq_prev.copy(), ctl.safety.last)
         plan = ctl.mppi.mean[:periods].detach().to("cpu").double().numpy()
         q, dq = ctl.q_target, ctl.dq_target
-        out: list[tuple[Tick, tuple[Any, Any, np.ndarray, Any]]] = []
+        out: list[tuple[Tick, TargetState]] = []
         try:
             for ddq in plan:
                 cmd = ctl.safety(q, dq, ddq)
@@ -164,14 +174,6 @@ class ControlLoop:
             ctl.safety.ddq_prev, ctl.safety.last = saved
             self._last_tick = None  # _tick caches for holding still; these are not the current target
         return out
-
-    def adopt_fallback(self, snap: tuple[int, Any, Any, np.ndarray, Any],
-                       after: tuple[Any, Any, np.ndarray, Any], periods: int = 1) -> None:
-        """Planned commands went out for ``periods`` periods instead of the command computed after
-        ``snap``: continue from the last of them (``after``: the target and filter state after it)."""
-        self.restore(snap)
-        self.ctl.q_target, self.ctl.dq_target, self.ctl.safety.ddq_prev, self.ctl.safety.last = after
-        self.stats.fallbacks += periods
 
     @property
     def halted(self) -> bool:
@@ -233,8 +235,9 @@ class ControlLoop:
         return "enabled: waiting for a goal"
 
     # ------------------------------------------------------------ staleness
-    def stale_reason(self, now: float, t_steady: float) -> str:
-        """'' when the newest joint state is usable at node-clock time ``now``, else why not."""
+    def stale_reason(self, now: float, t_steady: float, record: bool = True) -> str:
+        """'' when the newest joint state is usable at node-clock time ``now``, else why not
+        (``record``: add its age to the statistics)."""
         c = self.cfg
         if self.bad_state is not None:
             return f"invalid joint state: {self.bad_state[0]}"
@@ -242,7 +245,8 @@ class ControlLoop:
         if s is None:
             return "no joint state received"
         age = now - s.stamp
-        self.stats.state_age_ms.append(age * 1e3)
+        if record:
+            self.stats.state_age_ms.append(age * 1e3)
         if c.sync:
             # lockstep: the simulation clock advances only with the commands and restarts with the
             # bridge, so stamps say nothing about freshness: only an unanswered command can time out

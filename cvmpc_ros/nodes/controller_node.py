@@ -7,11 +7,15 @@ commanded (q, dq, ddq), world frame) and ``/diagnostics`` (about 1 Hz and on eve
 
 Two ways of being driven (parameter ``sync``):
 
-* real time (default): a steady-clock timer ticks every 1/``rate`` s. Each tick publishes the
-  command computed in the previous tick and then computes the next one from the newest joint state,
-  so the commands leave on the timer's grid whatever the step's duration (one period of latency on
-  the measured state; the MPC runs from its own target anyway). A command computed ahead is dropped
-  (undone) if the states went stale or the loop was halted or disabled meanwhile;
+* real time (default): two threads. An output thread sends one command per period of a
+  steady-clock grid (1/``rate`` s), at ``output_margin`` after each period's start, whatever the
+  MPC is doing; the main thread (a timer on the same grid) plans: one MPC step per period, from the
+  newest joint state, for the next period whose deadline the step can still meet, continuing the
+  command that goes out before it (one period of latency on the measured state; the MPC runs from
+  its own target anyway). Each step also plans the next periods (the optimizer's next actions
+  through the safety filter): when a step overruns, the output thread sends those, so the command
+  stream has no gap (:mod:`cvmpc_ros.control.output_schedule`). A planned command goes out only
+  while joint states keep arriving; a brake (stale states, halt, disable) goes out at once;
 * sync (lockstep with ``sim_bridge`` in sync mode): one control step per joint state with a new
   stamp, no timer, so that slow steps still give exact experiments. While there is nothing to do
   (no goal, disabled or halted, and the target at rest) states are not answered, and the
@@ -50,6 +54,7 @@ import math
 import sys
 import threading
 import time
+from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
@@ -106,8 +111,8 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/controller.yaml):
   world_frame        frame goals must be in (default 'world')
   device             torch device (default 'cpu')
   torch_threads      torch intra-op threads (default 1)
-  fallback_margin    [s] real time: when no command went out this long after a period's start (the
-                     MPC step overran), send the previous step's planned next command (default 0.002)
+  output_margin      [s] real time: each period's command goes out this long after the period's
+                     start (default 0.002)
   use_sim_time       standard ROS parameter: true with sim_bridge (its /clock stamps everything)
 """
 
@@ -254,18 +259,22 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             else:
                 self.period = 1.0 / self.rate
                 self.timer = self.create_timer(self.period, self.on_timer, clock=self.steady)
-                self.schedule: OutputSchedule[Tick] = OutputSchedule()  #: shared with the fallback thread
+                self.schedule: OutputSchedule[Tick] = OutputSchedule(clock=time.monotonic)  #: both threads
                 self.grid0: float | None = None  #: [s] steady time of period 0 of the timer's grid
-                self._fallbacks_seen = 0  #: schedule.fallbacks_sent at the last hand-over
-                self.fallback_margin = float(p("fallback_margin", 0.002,
-                                               "[s] real time: send the plan's next command this late", 0.0))
+                self.output_margin = float(p("output_margin", 0.002,
+                                             "[s] real time: each command goes out this long after its "
+                                             "period's start", 0.0))
+                self._step_s: deque[float] = deque(maxlen=20)  #: [s] the recent MPC ticks' durations
+                self._last_target: int | None = None  #: the period the last MPC step was for
+                self._js_lock = threading.Lock()  #: the reader is taken from both threads
+                self._unread: tuple[Any, float] | None = None  #: (state, steady time taken), not yet looped
+                self._newest_recv = -math.inf  #: [s] steady time the newest state was taken
                 self.running = True
-                sys.setswitchinterval(0.0005)  # the fallback thread gets the GIL within 0.5 ms
-                self.fb_thread = threading.Thread(target=self.run_fallback, name="controller_fallback",
+                sys.setswitchinterval(0.0005)  # the output thread gets the GIL within 0.5 ms
+                self.out_thread = threading.Thread(target=self.run_output, name="controller_output",
                                                   daemon=True)
-                self.fb_thread.start()
+                self.out_thread.start()
             self._last_status = ""
-            self.pending: tuple[Tick, Any, int] | None = None  #: real time: (next command, snapshot, its period)
             self.get_logger().info(
                 f"controller '{name}' believing '{obj}'{f' mu {mu:g}' if mu > 0 else ''}, "
                 f"{'sync (a step per joint state)' if sync else f'{self.rate:g} Hz timer'}, "
@@ -332,8 +341,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             return True
 
         # ------------------------------------------------------------ callbacks
-        def on_joint_state(self, msg: JointState) -> None:
-            t = self.t_steady()
+        def on_joint_state(self, msg: JointState, t_recv: float | None = None) -> None:
+            t = self.t_steady() if t_recv is None else t_recv
             if not any(n in self.names for n in msg.name):
                 return  # not this arm's state (e.g. a gripper's)
             try:
@@ -381,42 +390,49 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             return response
 
         def on_timer(self) -> None:
-            """Real time: send the command computed in the previous tick (fixed output timing,
-            whatever the step's duration), then compute the next one and its fallback plan. A
-            computed command is sent only if the states are still fresh and nothing halted or
-            disabled the loop since; otherwise it is undone and the loop's answer (a brake) goes
-            out at once. If the step overran and the fallback thread covered periods with the
-            previous step's plan, the late command is undone and the loop continues from there."""
+            """Real time, the planner (main thread): one tick per period. What went out since the
+            last tick is booked; then the loop computes one command, for the first period whose
+            command is still open (``first``) — or, when the recent steps would not be done by its
+            deadline, for the period after it, continuing the planned command that goes out for
+            ``first`` — and the step's plan for the periods after. A command for a period that has
+            already begun (a brake, or a step that could not be early) goes out at once; the
+            others at their deadline, from the output thread."""
             self.take_joint_state()
             now, ts = self.t_now(), self.t_steady()
-            slot = self.slot_now(ts)
+            if now == 0.0 and self.get_parameter("use_sim_time").value:
+                # no /clock yet: every stamp would read as from the future (a stale-state halt)
+                self.get_logger().info("waiting for /clock (use_sim_time)", once=True)
+                return
+            self.slot_now(ts)  # fixes the grid at the first tick
+            assert self.grid0 is not None
             sched = self.schedule
+            for s in sched.take_sent():
+                self.loop.published(s.t, s.cmd)
+                self.loop.stats.fallbacks += s.planned
             try:
-                pending, self.pending = self.pending, None
-                covered = sched.take_covered()
-                if covered is not None:
-                    _, fb_tick, after = covered
-                    snap = pending[1] if pending is not None else self.loop.snapshot()
-                    n_sent = sched.fallbacks_sent  # each period sent from a plan counts, not each hand-over
-                    self.loop.adopt_fallback(snap, after, periods=n_sent - self._fallbacks_seen)
-                    self._fallbacks_seen = n_sent
-                    self.loop.published(ts, fb_tick)
-                    pending = None
-                if not sched.covered(slot):
-                    if pending is not None and pending[2] == slot and self.loop.still_valid(pending[1], now, ts):
-                        self.send_for(slot, pending[0])
-                    else:
-                        if pending is not None:
-                            self.loop.restore(pending[1])
-                        tk = self.loop.tick(now, ts)
-                        if tk is not None:
-                            self.send_for(slot, tk)
-                snap = self.loop.snapshot()
+                sent, base, after = sched.last_sent()
+                first = max(sent + 1, math.floor((ts - self.grid0) / self.period + 1e-9))
+                target = first
+                stepping = self.loop.will_step(now, ts)
+                if stepping and self.deadline(first) - ts < self.step_budget():
+                    cont = sched.continuation(first)
+                    if cont is not None:
+                        (base, after), target = cont, first + 1
+                if after is not None:
+                    self.loop.rebase(after)
+                if stepping and self._last_target is not None and target > self._last_target + 1:
+                    self.ctl.mppi.shift(target - self._last_target - 1)  # periods the warm start skipped
+                t0 = time.perf_counter()
                 tk = self.loop.tick(now, ts)
-                self.pending = None if tk is None else (tk, snap, slot + 1)
-                sched.add_plan(slot + 2, self.loop.prepare_fallback(tk), base=tk)
-            except Exception as exc:  # keep the node alive: no command this period (the robot brakes)
-                self.pending = None
+                if tk is not None:
+                    if tk.stepped:
+                        self._step_s.append(time.perf_counter() - t0)
+                        self._last_target = target
+                    plan = [(tk, self.loop.target_state()), *self.loop.prepare_fallback(tk)]
+                    sched.add_plan(target, plan, base=base, needs_fresh=tk.stepped)
+                    if self.t_steady() >= self.grid0 + target * self.period:
+                        sched.send_due(target, self.send, self.states_fresh)
+            except Exception as exc:  # keep the node alive: no new command (the plan, then the bridge's stop)
                 sched.clear_plans()
                 self.get_logger().error(f"control step failed, nothing published: {exc!r}",
                                         throttle_duration_sec=1.0)
@@ -430,15 +446,23 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 self.grid0 = grid
             return round((grid - self.grid0) / self.period)
 
-        def send_for(self, slot: int, tk: Tick) -> None:
-            """Send ``tk`` for ``slot`` (main thread), unless the period is covered already."""
-            if self.schedule.claim(slot, tk, self.send):
-                self.loop.published(self.t_steady(), tk)
+        def deadline(self, slot: int) -> float:
+            """[s] steady time at which the output thread sends ``slot``'s command."""
+            assert self.grid0 is not None
+            return self.grid0 + slot * self.period + self.output_margin
 
-        def run_fallback(self) -> None:
-            """Fallback thread: ``fallback_margin`` after each period's start, if nothing was sent for
-            it (the MPC step of the main thread overran), send the previous step's planned command."""
-            margin = self.fallback_margin
+        def step_budget(self) -> float:
+            """[s] what an MPC tick is expected to take: the 90th percentile of the last 20, plus 1 ms
+            (half a period before there are any)."""
+            if not self._step_s:
+                return 0.5 * self.period
+            recent = sorted(self._step_s)
+            return recent[min(len(recent) - 1, int(0.9 * len(recent)))] + 1e-3
+
+        def run_output(self) -> None:
+            """Output thread: at each period's deadline (``output_margin`` after its start) send the
+            newest planned command for it that continues what went out before (if any)."""
+            margin = self.output_margin
             while self.running:
                 grid0 = self.grid0
                 if grid0 is None:
@@ -446,17 +470,36 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                     continue
                 j = math.floor((time.monotonic() - grid0 - margin) / self.period) + 1
                 time.sleep(max(grid0 + j * self.period + margin - time.monotonic(), 0.0))
-                self.schedule.due_fallback(j, self.send)
+                if self.schedule.sent_slot < j:  # unlocked hint; send_due checks again under its lock
+                    self.schedule.send_due(j, self.send, self.states_fresh)
 
-        def take_joint_state(self) -> None:
-            """Real time: the newest joint state, if one arrived since the last tick."""
+        def _take_newest(self) -> None:
+            """Move the reader's newest joint state (if any) to ``_unread``; hold ``_js_lock``."""
             sub = self._js_sub
-            if sub is None:
-                return
+            assert sub is not None
             with sub.handle:
                 got = sub.handle.take_message(sub.msg_type, sub.raw)
             if got is not None:
-                self.on_joint_state(got[0])
+                self._unread = (got[0], self.t_steady())
+                self._newest_recv = self._unread[1]
+
+        def take_joint_state(self) -> None:
+            """Real time, main thread: the newest joint state, if one arrived since the last tick."""
+            if self._js_sub is None:
+                return
+            with self._js_lock:
+                self._take_newest()
+                unread, self._unread = self._unread, None
+            if unread is not None:
+                self.on_joint_state(*unread)
+
+        def states_fresh(self) -> bool:
+            """Output thread: whether a joint state arrived within ``stale_timeout`` (the robot is
+            alive). The main thread judges stamps; this keeps a plan from being sent after the
+            states stopped while a step runs (the state is given to the loop at the next tick)."""
+            with self._js_lock:
+                self._take_newest()
+                return self.t_steady() - self._newest_recv <= self.loop.cfg.stale_timeout
 
         def on_watchdog(self) -> None:
             self.loop.check(self.t_now(), self.t_steady())

@@ -1,0 +1,96 @@
+"""The controller's real-time path over real DDS: sim_bridge and controller both in real time.
+
+The lockstep tests (test_controller_node.py) exercise the loop's logic; this one exercises what
+only real time has: the planner and output threads, the plans that cover an overrunning step and
+the output thread's check that states still arrive. Nothing here is timed against a target (the
+50 Hz criterion is ``cvmpc bench-realtime``'s); it checks outcomes: the goal is reached with the
+cube on the tray, the command stream never stopped long enough for the bridge's watchdog to brake
+and no command was dropped, and a killed bridge halts the controller.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ros_helpers import domain_id, exe, ros_client, spin_until, start_node, stop
+
+REPO = Path(__file__).resolve().parents[1]
+GOAL = (0.45, 0.25, 0.50)  # [m] world, as in the lockstep test
+TOL = 0.02  # [m] reached / slip limit
+
+
+@pytest.mark.ros
+def test_realtime_goal_reached_and_killed_bridge_halts() -> None:
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import PoseStamped
+    from std_msgs.msg import Float64
+    from trajectory_msgs.msg import JointTrajectory
+
+    from cvmpc_ros.nodes.conversions import diagnostic_values, pose_stamped_to_arrays, to_pose_stamped
+
+    dom = domain_id()
+    bridge = start_node([*exe("sim_bridge", "sim_bridge.node"), "--ros-args", "--params-file",
+                         str(REPO / "config" / "sim_bridge.yaml"), "-p", "sync:=false"], dom, REPO)
+    controller = start_node([*exe("controller", "cvmpc_ros.nodes.controller_node"), "--ros-args",
+                             "--params-file", str(REPO / "config" / "controller.yaml"), "-p", "sync:=false",
+                             "-p", "use_sim_time:=true"], dom, REPO)
+    procs = {"controller": controller, "sim_bridge": bridge}
+    ctl_diag: list[dict[str, str]] = []
+    bridge_diag: list[dict[str, str]] = []
+    tray: list[np.ndarray] = []
+    slip: list[float] = []
+    arrivals: list[float] = []
+    try:
+        with ros_client(dom, "test_controller_realtime") as (node, ex):
+            def on_diag(m: DiagnosticArray) -> None:
+                for key, out in (("controller: waiter controller", ctl_diag),
+                                 ("sim_bridge: simulated robot", bridge_diag)):
+                    d = diagnostic_values(m, key)
+                    if d:
+                        out.append(d)
+
+            node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
+            node.create_subscription(PoseStamped, "/sim/tray_pose",
+                                     lambda m: tray.append(pose_stamped_to_arrays(m)[0]), 10)
+            node.create_subscription(Float64, "/sim/slip", lambda m: slip.append(m.data), 10)
+            node.create_subscription(JointTrajectory, "joint_command", lambda _m: arrivals.append(time.monotonic()),
+                                     50)
+            pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
+            spin_until(ex, lambda: len(ctl_diag) > 0 and len(tray) > 0 and pub.get_subscription_count() > 0,
+                       90.0, "the controller's first diagnostics and goal subscription", procs)
+            spin_until(ex, lambda: len(bridge_diag) > 0, 10.0, "the bridge's diagnostics", procs)
+            b0 = bridge_diag[-1]
+            msg = to_pose_stamped(list(GOAL), [1.0, 0.0, 0.0, 0.0], "world", 0.0)
+            n_slip = len(slip)
+            pub.publish(msg)
+            spin_until(ex, lambda: any(d["status"] == "reached" for d in ctl_diag), 60.0,
+                       f"status reached (last: {ctl_diag[-1]})", procs)
+            spin_until(ex, lambda: float(np.linalg.norm(tray[-1] - np.array(GOAL))) < TOL, 10.0,
+                       "the simulated tray at the goal", procs)
+            n = len(bridge_diag)
+            spin_until(ex, lambda: len(bridge_diag) > n, 5.0, "the bridge's next diagnostics", procs)
+            b1, d = bridge_diag[-1], ctl_diag[-1]
+            per = np.diff(arrivals) * 1e3
+            print(f"real time: reached, max slip {max(slip[n_slip:]) * 1e3:.1f} mm; command period "
+                  f"median {np.median(per):.1f} ms, p95 {np.percentile(per, 95):.1f} ms; step median "
+                  f"{d['step_ms_median']} ms; fallbacks {d['fallbacks']}; bridge {b1}")
+            assert max(slip[n_slip:]) < TOL
+            # the stream never stopped for the bridge's command_timeout, and no command was dropped
+            for key in ("dropped_full_queue", "brakes"):
+                assert int(b1[key]) == int(b0[key]), (key, b0, b1)
+
+            # the bridge dies: no state arrives, the controller halts and says why
+            bridge.send_signal(signal.SIGKILL)
+            bridge.wait(timeout=5)
+            del procs["sim_bridge"]
+            n = len(ctl_diag)
+            spin_until(ex, lambda: any(x["status"] == "halted-stale-state" for x in ctl_diag[n:]), 10.0,
+                       "status halted-stale-state", procs)
+            assert controller.poll() is None
+    finally:
+        stop(controller, "controller", tail=3000)
+        stop(bridge, "sim_bridge", tail=3000)
