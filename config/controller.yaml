@@ -26,5 +26,5 @@ controller:
     world_frame: world              # goals on /goal_pose must be in this frame
     device: cpu                     # torch device of the MPC
     torch_threads: 1                # torch intra-op threads (small tensors: 1 is fastest)
-    output_margin: 0.002            # [s] real time: each period's command goes out this long after the
-                                    #   period's start (by the output thread, whatever the MPC does)
+    output_lead: 0.003              # [s] real time: each period's command goes out (output thread) this
+                                    #   long before the planner's tick: no MPC step runs at a send

@@ -283,6 +283,10 @@ def run(args: argparse.Namespace) -> int:
             "controller_publish_period_ms_p95_max": max(
                 (float(d.get("publish_period_ms_p95", "nan")) for t, d in zip(diag_t, diags, strict=True)
                  if t >= t0 + 4.5), default=math.nan),
+            # how late after its deadline the controller handed each command to DDS (last 200, worst window)
+            "controller_output_late_ms_p95_max": max(
+                (float(d.get("output_late_ms_p95", "nan")) for t, d in zip(diag_t, diags, strict=True)
+                 if t >= t0 + 4.5), default=math.nan),
             "joint_state_age_ms_max": max((float(d.get("state_age_ms_max", "nan")) for d in d_run), default=math.nan),
             "statuses_seen": sorted(set(statuses)),
             "windows_10s": windows,
@@ -323,7 +327,8 @@ def run(args: argparse.Namespace) -> int:
               f"stale halts {result['stale_halts']} (max joint-state age "
               f"{result['joint_state_age_ms_max']:.0f} ms); max slip {result['max_slip_mm']:.2f} mm")
         print(f"  controller's own publish period: p95 up to {result['controller_publish_period_ms_p95_max']:.2f} "
-              f"ms (4 s windows; the rest of the period jitter is delivery to this process)")
+              f"ms (4 s windows; the rest of the period jitter is delivery to this process); commands left up to "
+              f"{result['controller_output_late_ms_p95_max']:.2f} ms after their deadline (p95)")
         print(f"  controller re-anchored to the measured state {result['reanchors']} times (max |q - q_target| "
               f"{result['tracking_error_rad_max']:.3f} rad); {result['fallbacks']} periods sent from the previous "
               f"step's plan (the step overran)")

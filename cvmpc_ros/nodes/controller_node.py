@@ -8,14 +8,15 @@ commanded (q, dq, ddq), world frame) and ``/diagnostics`` (about 1 Hz and on eve
 Two ways of being driven (parameter ``sync``):
 
 * real time (default): two threads. An output thread sends one command per period of a
-  steady-clock grid (1/``rate`` s), at ``output_margin`` after each period's start, whatever the
-  MPC is doing; the main thread (a timer on the same grid) plans: one MPC step per period, from the
-  newest joint state, for the next period whose deadline the step can still meet, continuing the
-  command that goes out before it (one period of latency on the measured state; the MPC runs from
-  its own target anyway). Each step also plans the next periods (the optimizer's next actions
-  through the safety filter): when a step overruns, the output thread sends those, so the command
-  stream has no gap (:mod:`cvmpc_ros.control.output_schedule`). A planned command goes out only
-  while joint states keep arriving; a brake (stale states, halt, disable) goes out at once;
+  steady-clock grid (1/``rate`` s), whatever the MPC is doing; the main thread plans, on a timer
+  on the same grid ``output_lead`` after each send (so that no step is running when a command is
+  due): one MPC step per period, from the newest joint state, for the next period whose deadline
+  the step can still meet, continuing the command that goes out before it (one period of latency
+  on the measured state; the MPC runs from its own target anyway). Each step also plans the next
+  periods (the optimizer's next actions through the safety filter): when a step overruns, the
+  output thread sends those, so the command stream has no gap
+  (:mod:`cvmpc_ros.control.output_schedule`). A planned command goes out only while joint states
+  keep arriving; a brake (stale states, halt, disable) goes out at the next period;
 * sync (lockstep with ``sim_bridge`` in sync mode): one control step per joint state with a new
   stamp, no timer, so that slow steps still give exact experiments. While there is nothing to do
   (no goal, disabled or halted, and the target at rest) states are not answered, and the
@@ -111,8 +112,8 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/controller.yaml):
   world_frame        frame goals must be in (default 'world')
   device             torch device (default 'cpu')
   torch_threads      torch intra-op threads (default 1)
-  output_margin      [s] real time: each period's command goes out this long after the period's
-                     start (default 0.002)
+  output_lead        [s] real time: each period's command goes out this long before the planner's
+                     tick, so that no MPC step runs at a send (default 0.003)
   use_sim_time       standard ROS parameter: true with sim_bridge (its /clock stamps everything)
 """
 
@@ -158,7 +159,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
 
     from cvmpc_ros.control.factory import make_controller
     from cvmpc_ros.control.output_schedule import OutputSchedule
-    from cvmpc_ros.errors import CvmpcError
+    from cvmpc_ros.errors import CvmpcError, InputError
     from cvmpc_ros.nodes.conversions import (
         joint_state_to_arrays,
         pose_stamped_to_arrays,
@@ -261,10 +262,13 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 self.timer = self.create_timer(self.period, self.on_timer, clock=self.steady)
                 self.schedule: OutputSchedule[Tick] = OutputSchedule(clock=time.monotonic)  #: both threads
                 self.grid0: float | None = None  #: [s] steady time of period 0 of the timer's grid
-                self.output_margin = float(p("output_margin", 0.002,
-                                             "[s] real time: each command goes out this long after its "
-                                             "period's start", 0.0))
+                self.output_lead = float(p("output_lead", 0.003,
+                                           "[s] real time: each command goes out this long before the "
+                                           "planner's tick", 0.0))
+                if not 0.0 <= self.output_lead < self.period:
+                    raise InputError(f"output_lead {self.output_lead:g} s must be in [0, {self.period:g}) s")
                 self._step_s: deque[float] = deque(maxlen=20)  #: [s] the recent MPC ticks' durations
+                self._late_ms: deque[float] = deque(maxlen=200)  #: [ms] send time - deadline, last 200
                 self._last_target: int | None = None  #: the period the last MPC step was for
                 self._js_lock = threading.Lock()  #: the reader is taken from both threads
                 self._unread: tuple[Any, float] | None = None  #: (state, steady time taken), not yet looped
@@ -392,11 +396,11 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         def on_timer(self) -> None:
             """Real time, the planner (main thread): one tick per period. What went out since the
             last tick is booked; then the loop computes one command, for the first period whose
-            command is still open (``first``) — or, when the recent steps would not be done by its
+            deadline is ahead (``first``) — or, when the recent steps would not be done by that
             deadline, for the period after it, continuing the planned command that goes out for
-            ``first`` — and the step's plan for the periods after. A command for a period that has
-            already begun (a brake, or a step that could not be early) goes out at once; the
-            others at their deadline, from the output thread."""
+            ``first`` — and the step's plan for the periods after. The output thread sends them at
+            their deadlines; a step that missed its deadline anyway goes out at once if nothing went
+            out for its period."""
             self.take_joint_state()
             now, ts = self.t_now(), self.t_steady()
             if now == 0.0 and self.get_parameter("use_sim_time").value:
@@ -409,9 +413,11 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             for s in sched.take_sent():
                 self.loop.published(s.t, s.cmd)
                 self.loop.stats.fallbacks += s.planned
+                self._late_ms.append((s.t - self.deadline(s.slot)) * 1e3)
             try:
                 sent, base, after = sched.last_sent()
-                first = max(sent + 1, math.floor((ts - self.grid0) / self.period + 1e-9))
+                due = math.floor((ts - self.deadline(0)) / self.period)  # the last period whose deadline passed
+                first = max(sent + 1, due + 1)
                 target = first
                 stepping = self.loop.will_step(now, ts)
                 if stepping and self.deadline(first) - ts < self.step_budget():
@@ -430,7 +436,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                         self._last_target = target
                     plan = [(tk, self.loop.target_state()), *self.loop.prepare_fallback(tk)]
                     sched.add_plan(target, plan, base=base, needs_fresh=tk.stepped)
-                    if self.t_steady() >= self.grid0 + target * self.period:
+                    if self.t_steady() >= self.deadline(target):  # too late for the output thread
                         sched.send_due(target, self.send, self.states_fresh)
             except Exception as exc:  # keep the node alive: no new command (the plan, then the bridge's stop)
                 sched.clear_plans()
@@ -449,7 +455,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         def deadline(self, slot: int) -> float:
             """[s] steady time at which the output thread sends ``slot``'s command."""
             assert self.grid0 is not None
-            return self.grid0 + slot * self.period + self.output_margin
+            return self.grid0 + slot * self.period - self.output_lead
 
         def step_budget(self) -> float:
             """[s] what an MPC tick is expected to take: the 90th percentile of the last 20, plus 1 ms
@@ -460,16 +466,16 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             return recent[min(len(recent) - 1, int(0.9 * len(recent)))] + 1e-3
 
         def run_output(self) -> None:
-            """Output thread: at each period's deadline (``output_margin`` after its start) send the
-            newest planned command for it that continues what went out before (if any)."""
-            margin = self.output_margin
+            """Output thread: at each period's deadline (``output_lead`` before the planner's tick)
+            send the newest planned command for it that continues what went out before (if any)."""
+            lead = self.output_lead
             while self.running:
                 grid0 = self.grid0
                 if grid0 is None:
                     time.sleep(0.01)
                     continue
-                j = math.floor((time.monotonic() - grid0 - margin) / self.period) + 1
-                time.sleep(max(grid0 + j * self.period + margin - time.monotonic(), 0.0))
+                j = math.floor((time.monotonic() - grid0 + lead) / self.period) + 1
+                time.sleep(max(grid0 + j * self.period - lead - time.monotonic(), 0.0))
                 if self.schedule.sent_slot < j:  # unlocked hint; send_due checks again under its lock
                     self.schedule.send_due(j, self.send, self.states_fresh)
 
@@ -508,6 +514,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         def publish_diagnostics(self) -> None:
             level, message, values = self.loop.diagnostics(self.t_steady())
             values = {"controller": self.ctl.spec.name, **values}
+            late = getattr(self, "_late_ms", None)
+            if late:  # real time: how late after its deadline each command was handed to DDS
+                lat = np.asarray(late)
+                values |= {"output_late_ms_p95": float(np.percentile(lat, 95)), "output_late_ms_max": float(lat.max())}
             self.pub_diag.publish(to_diagnostic_array(
                 f"{self.get_name()}: waiter controller", level, message, values,
                 stamp=sec_to_time(max(self.t_now(), 0.0)), hardware_id="panda"))
