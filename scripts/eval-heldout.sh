@@ -3,7 +3,7 @@
 # each, one eval at a time -> results/heldout-seed1-*.json:
 #   mpc-friction (the demonstrator); cvmpc and cvmpc-pwp at the shipped lambda 2 / weight 10; cvmpc at
 #   the paper's lambda 20 with weight 100 (the same weight / lambda; the shipped default before
-#   lambda 2 was chosen -- its JSON, made then, records lam/weight as null = the config's).
+#   lambda 2 was chosen).
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 run() {  # run OUT ARGS...
