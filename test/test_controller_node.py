@@ -99,7 +99,9 @@ def test_loop_rejects_goals_brakes_on_stale_states_and_resumes(loop: Any) -> Non
     loop.check(t + 0.08, t + 0.08)  # the states went stale: halted
     assert loop.status == cn.HALTED_STALE and not loop.will_step(t, t)
     loop.on_joint_state(q, dq, t, t)  # fresh again (the stale check above halted the loop)
+    assert not loop.will_step(t, t)  # fresh states alone do not resume
     assert loop.on_goal(np.array([0.5, 0.2, 0.45]), "world") == ""
+    assert loop.will_step(t, t)
     tk = loop.tick(t, t)
     q, dq = tk.q, tk.dq
     assert loop.status == cn.MOVING and tk.stepped

@@ -140,9 +140,9 @@ class ControlLoop:
     def will_step(self, now: float, t_steady: float) -> bool:
         """Whether :meth:`tick` now would run an MPC step (fresh states, a goal, enabled, not halted),
         rather than brake or hold — a brake is cheap and goes out at once."""
-        if self.latest is None or self.stale_reason(now, t_steady, record=False):
+        if self.latest is None or not self.enabled or self.stale_reason(now, t_steady, record=False):
             return False
-        return self.enabled and not self.halted and (self.goal is not None or self.new_goal is not None)
+        return self.new_goal is not None or (self.goal is not None and not self.halted)  # a new goal resumes
 
     def prepare_fallback(self, tick: Tick | None, periods: int = 3
                          ) -> list[tuple[Tick, TargetState]]:

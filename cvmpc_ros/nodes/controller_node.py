@@ -417,6 +417,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             try:
                 sent, base, after = sched.last_sent()
                 due = math.floor((ts - self.deadline(0)) / self.period)  # the last period whose deadline passed
+                # (a tick that lands on a deadline may miss what the output thread sends right then:
+                # its command then continues the wrong one and is dropped, the plan goes on)
                 first = max(sent + 1, due + 1)
                 target = first
                 stepping = self.loop.will_step(now, ts)
