@@ -307,8 +307,8 @@ def test_killed_bridge_halts_and_restart_resumes(graph: Graph) -> None:
 
 
 def test_bench_realtime_period_stats() -> None:
-    from cvmpc_ros.cli.bench_realtime import period_stats
     from cvmpc_ros.errors import InputError
+    from cvmpc_ros.nodes.realtime_bench import period_stats
 
     t = np.cumsum(np.r_[0.0, np.full(98, 0.02), 0.05])  # 98 periods of 20 ms, one of 50 ms
     s = period_stats(t)
