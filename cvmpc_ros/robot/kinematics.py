@@ -211,7 +211,7 @@ class TrayKinematics:
 # that both cyclic shifts of a cross product are plain slices (no copies).
 def _states_last(x: torch.Tensor, shape: tuple[int, ...], nq: int) -> torch.Tensor:
     """(..., nq) -> (nq, M)."""
-    return x.expand(*shape, nq).reshape(-1, nq).T
+    return x.expand(*shape, nq).reshape(-1, nq).T.contiguous()
 
 
 def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
