@@ -5,7 +5,8 @@ only real time has: the planner and output threads, the plans that cover an over
 the output thread's check that states still arrive. Nothing here is timed against a target (the
 50 Hz criterion is ``cvmpc bench-realtime``'s); it checks outcomes: the goal is reached with the
 cube on the tray, no command was dropped and the stream did not stop for the bridge's watchdog
-(but for one machine stall), and a killed bridge halts the controller.
+(but for one machine stall); disabled mid-motion, the commands come to rest; a killed bridge halts
+the controller.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from ros_helpers import domain_id, exe, ros_client, spin_until, start_node, stop
 
 REPO = Path(__file__).resolve().parents[1]
 GOAL = (0.45, 0.25, 0.50)  # [m] world, as in the lockstep test
+GOAL_2 = (0.55, -0.25, 0.40)  # [m] a longer move, disabled on the way
 TOL = 0.02  # [m] reached / slip limit
 
 
@@ -28,6 +30,7 @@ def test_realtime_goal_reached_and_killed_bridge_halts() -> None:
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
     from std_msgs.msg import Float64
+    from std_srvs.srv import SetBool
     from trajectory_msgs.msg import JointTrajectory
 
     from cvmpc_ros.nodes.conversions import diagnostic_values, pose_stamped_to_arrays, to_pose_stamped
@@ -44,6 +47,7 @@ def test_realtime_goal_reached_and_killed_bridge_halts() -> None:
     tray: list[np.ndarray] = []
     slip: list[float] = []
     arrivals: list[float] = []
+    speeds: list[float] = []  #: max |dq| of each command [rad/s]
     try:
         with ros_client(dom, "test_controller_realtime") as (node, ex):
             def on_diag(m: DiagnosticArray) -> None:
@@ -57,8 +61,11 @@ def test_realtime_goal_reached_and_killed_bridge_halts() -> None:
             node.create_subscription(PoseStamped, "/sim/tray_pose",
                                      lambda m: tray.append(pose_stamped_to_arrays(m)[0]), 10)
             node.create_subscription(Float64, "/sim/slip", lambda m: slip.append(m.data), 10)
-            node.create_subscription(JointTrajectory, "joint_command", lambda _m: arrivals.append(time.monotonic()),
-                                     50)
+            def on_command(m: JointTrajectory) -> None:
+                arrivals.append(time.monotonic())
+                speeds.append(float(np.max(np.abs(m.points[0].velocities))))
+
+            node.create_subscription(JointTrajectory, "joint_command", on_command, 50)
             pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
             spin_until(ex, lambda: len(ctl_diag) > 0 and len(tray) > 0 and pub.get_subscription_count() > 0,
                        90.0, "the controller's first diagnostics and goal subscription", procs)
@@ -84,6 +91,19 @@ def test_realtime_goal_reached_and_killed_bridge_halts() -> None:
             # minutes had one), which is not what this checks
             assert int(b1["dropped_full_queue"]) == int(b0["dropped_full_queue"]), (b0, b1)
             assert int(b1["brakes"]) - int(b0["brakes"]) <= 1, (b0, b1)
+
+            # disabled mid-motion: the commands come to rest, the status says why
+            pub.publish(to_pose_stamped(list(GOAL_2), [1.0, 0.0, 0.0, 0.0], "world", 0.0))
+            spin_until(ex, lambda: bool(speeds) and speeds[-1] > 0.2, 20.0, "the arm moving to the second goal",
+                       procs)
+            cli = node.create_client(SetBool, "/controller/enable")
+            assert cli.wait_for_service(timeout_sec=10.0)
+            fut = cli.call_async(SetBool.Request(data=False))
+            spin_until(ex, fut.done, 10.0, "the ~/enable answer", procs)
+            n_cmd = len(speeds)
+            spin_until(ex, lambda: len(speeds) > n_cmd + 5 and speeds[-1] == 0.0, 5.0,
+                       f"commands at rest after disabling (last |dq| {speeds[-1]:.3f} rad/s)", procs)
+            assert any(x["status"] == "idle" for x in ctl_diag[-3:]), ctl_diag[-1]
 
             # the bridge dies: no state arrives, the controller halts and says why
             bridge.send_signal(signal.SIGKILL)

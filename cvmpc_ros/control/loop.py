@@ -108,7 +108,6 @@ class ControlLoop:
         self._anchor_checked: float | None = None  #: t_recv of the last state compared with the target
         self._last_tick: Tick | None = None  #: the last computed tray state (reused while holding still)
         self.sent: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=5)  #: the last sent (q, dq) targets
-        self.epoch = 0  #: incremented by every halt and disable (invalidates commands computed ahead)
         self.stats = _Stats()
 
     # ------------------------------------------------------------ status
@@ -119,8 +118,6 @@ class ControlLoop:
     def _set_motion(self, motion: str, reason: str) -> None:
         if motion != self.motion:
             self.rejected_flag = False
-            if motion in (HALTED_STALE, HALTED_LIMIT):
-                self.epoch += 1
         self.motion, self.reason = motion, reason
 
     # ------------------------------------------------------------ computing one period ahead
@@ -139,7 +136,7 @@ class ControlLoop:
 
     def will_step(self, now: float, t_steady: float) -> bool:
         """Whether :meth:`tick` now would run an MPC step (fresh states, a goal, enabled, not halted),
-        rather than brake or hold — a brake is cheap and goes out at once."""
+        rather than brake or hold (cheap: no step budget to plan for)."""
         if self.latest is None or not self.enabled or self.stale_reason(now, t_steady, record=False):
             return False
         return self.new_goal is not None or (self.goal is not None and not self.halted)  # a new goal resumes
@@ -225,7 +222,6 @@ class ControlLoop:
     def set_enabled(self, on: bool) -> str:
         self.enabled = bool(on)
         if not on:
-            self.epoch += 1
             self.goal = self.new_goal = None
             if not self.halted:
                 self._set_motion(IDLE, "disabled through ~/enable")

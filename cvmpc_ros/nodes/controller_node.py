@@ -390,6 +390,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             if self.loop.cfg.sync and not request.data and self.loop.latest is not None \
                     and self.loop.awaiting_since is None:
                 self.control()
+            elif not self.loop.cfg.sync and not request.data and self.grid0 is not None:
+                self.on_timer()  # plan the brake now: it supersedes the planned motion from the next period
             self.status_changed()
             return response
 
