@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import itertools
 import os
-import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+
+from cvmpc_ros.nodes.processes import interrupt
 
 _DOMAINS = itertools.count()  # how many domains this process has handed out
 
@@ -26,12 +26,6 @@ _DOMAINS = itertools.count()  # how many domains this process has handed out
 def domain_id() -> int:
     """A ROS_DOMAIN_ID in 1..230 that no earlier call in this process returned (up to 230 calls)."""
     return 1 + (os.getpid() * 7 + next(_DOMAINS)) % 230
-
-
-def exe(name: str, module: str) -> list[str]:
-    """The command of an executable: the venv's console script ``name``, else ``python -m module``."""
-    script = Path(sys.executable).parent / name
-    return [str(script)] if script.exists() else [sys.executable, "-m", module]
 
 
 def start_node(cmd: list[str], domain: int, cwd: Path) -> subprocess.Popen[str]:
@@ -44,13 +38,7 @@ def start_node(cmd: list[str], domain: int, cwd: Path) -> subprocess.Popen[str]:
 def stop(proc: subprocess.Popen[str], what: str, tail: int | None = None) -> str:
     """Stops ``proc`` if it still runs (SIGINT, 5 s, then SIGKILL) and prints its output as ``what``
     (the last ``tail`` characters only, if given); returns the whole output."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
+    interrupt([proc], timeout=5.0)
     out = ""
     if proc.stdout is not None:
         out = proc.stdout.read()

@@ -18,7 +18,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from ros_helpers import domain_id, exe, ros_client, spin_until, start_node, stop
+from ros_helpers import domain_id, ros_client, spin_until, start_node, stop
+
+from cvmpc_ros.nodes.processes import node_command
 
 REPO = Path(__file__).resolve().parents[1]
 GOAL = (0.45, 0.25, 0.50)  # [m] world
@@ -28,7 +30,7 @@ TOL = 0.02  # [m] reached / slip limit
 
 # ---------------------------------------------------------------- without ROS running
 def test_help_exits_zero_and_lists_interfaces() -> None:
-    r = subprocess.run([*exe("controller", "cvmpc_ros.nodes.controller_node"), "--help"], capture_output=True,
+    r = subprocess.run([*node_command("controller"), "--help"], capture_output=True,
                        text=True, timeout=60, cwd=REPO)
     assert r.returncode == 0, r.stderr
     for word in ("/joint_states", "/goal_pose", "joint_command", "/tray/twist", "/diagnostics", "~/enable",
@@ -155,7 +157,7 @@ class Graph:
         self.dom, self.node, self.ex = dom, node, ex
         self.bridge = self.start_bridge()
         self.controller = start_node(
-            [*exe("controller", "cvmpc_ros.nodes.controller_node"), "--ros-args", "--params-file",
+            [*node_command("controller"), "--ros-args", "--params-file",
              str(REPO / "config" / "controller.yaml"), "-p", "sync:=true", "-p", "use_sim_time:=true"], dom, REPO)
         self.diag: list[dict[str, str]] = []
         self.tray: list[np.ndarray] = []
@@ -183,7 +185,7 @@ class Graph:
         self.pub_goal = n.create_publisher(PoseStamped, "/goal_pose", 10)
 
     def start_bridge(self) -> subprocess.Popen[str]:
-        return start_node([*exe("sim_bridge", "sim_bridge.node"), "--ros-args", "--params-file",
+        return start_node([*node_command("sim_bridge"), "--ros-args", "--params-file",
                            str(REPO / "config" / "sim_bridge.yaml"), "-p", "sync:=true"], self.dom, REPO)
 
     def close(self) -> None:

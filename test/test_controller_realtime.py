@@ -17,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from ros_helpers import domain_id, exe, ros_client, spin_until, start_node, stop
+from ros_helpers import domain_id, ros_client, spin_until, start_node, stop
+
+from cvmpc_ros.nodes.processes import node_command
 
 REPO = Path(__file__).resolve().parents[1]
 GOAL = (0.45, 0.25, 0.50)  # [m] world, as in the lockstep test
@@ -36,9 +38,9 @@ def test_realtime_goal_reached_and_killed_bridge_halts() -> None:
     from cvmpc_ros.nodes.conversions import diagnostic_values, pose_stamped_to_arrays, to_pose_stamped
 
     dom = domain_id()
-    bridge = start_node([*exe("sim_bridge", "sim_bridge.node"), "--ros-args", "--params-file",
+    bridge = start_node([*node_command("sim_bridge"), "--ros-args", "--params-file",
                          str(REPO / "config" / "sim_bridge.yaml"), "-p", "sync:=false"], dom, REPO)
-    controller = start_node([*exe("controller", "cvmpc_ros.nodes.controller_node"), "--ros-args",
+    controller = start_node([*node_command("controller"), "--ros-args",
                              "--params-file", str(REPO / "config" / "controller.yaml"), "-p", "sync:=false",
                              "-p", "use_sim_time:=true"], dom, REPO)
     procs = {"controller": controller, "sim_bridge": bridge}

@@ -18,22 +18,19 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from ros_helpers import domain_id, exe, ros_client, spin_until, start_node, stop
+from ros_helpers import domain_id, ros_client, spin_until, start_node, stop
 
 from cvmpc_ros.bags.format import EVENT_SLIP, EVENT_START, EVENT_STOP, EVENT_TOPIC, TOPICS
+from cvmpc_ros.nodes.processes import node_command
 
 REPO = Path(__file__).resolve().parents[1]
 N_JS = 50  # /joint_states messages of an episode (50 Hz)
 PERIOD = 0.02
 
 
-def _node_cmd(name: str) -> list[str]:
-    return exe(name, f"cvmpc_ros.nodes.{name}_node")
-
-
 @pytest.mark.parametrize("name", ["recorder", "replay", "demonstrator"])
 def test_help_exits_zero(name: str) -> None:
-    r = subprocess.run([*_node_cmd(name), "--help"], capture_output=True, text=True, timeout=60, cwd=REPO)
+    r = subprocess.run([*node_command(name), "--help"], capture_output=True, text=True, timeout=60, cwd=REPO)
     assert r.returncode == 0, r.stderr
     assert "usage:" in r.stdout
     words = {"recorder": ("~/start_episode", "~/mark_slip", "output_dir", "flush_period", "/joint_states"),
@@ -83,7 +80,7 @@ def recorder(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Graph]:
     args = ["-p", f"output_dir:={tmp_path / 'bags'}", "-p", "flush_period:=0.5"]
     for e in extra:
         args += ["-p", e]
-    proc = start_node([*_node_cmd("recorder"), "--ros-args", *args], dom, tmp_path)
+    proc = start_node([*node_command("recorder"), "--ros-args", *args], dom, tmp_path)
     try:
         with ros_client(dom, "test_recorder") as (node, ex):
             yield Graph(proc, node, ex)
@@ -349,7 +346,7 @@ def test_demonstrator_sequences_episodes(recorder: Graph, tmp_path: Path) -> Non
                  "the recorder's /sim subscriptions")
     print(f"recorder matched after {time.monotonic() - t_wait:.2f} s")
     n.create_timer(PERIOD, tick)
-    demo = start_node([*_node_cmd("demonstrator"), "--ros-args", "-p", "episodes:=2", "-p", "seed:=3",
+    demo = start_node([*node_command("demonstrator"), "--ros-args", "-p", "episodes:=2", "-p", "seed:=3",
                        "-p", "time_limit:=3.0", "-p", "controller_enable:=''", "-p", "service_timeout:=30.0"],
                       g.node.context.get_domain_id(), tmp_path)
     try:

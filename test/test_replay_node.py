@@ -11,7 +11,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from ros_helpers import domain_id, exe, ros_client, spin_until, start_node, stop
+from ros_helpers import domain_id, ros_client, spin_until, start_node, stop
+
+from cvmpc_ros.nodes.processes import node_command
 
 REPO = Path(__file__).resolve().parents[1]
 RATE = 2.0
@@ -21,7 +23,7 @@ TOL = 0.04  # [s] per inter-arrival time (two shared cores, DDS and two executor
 
 
 def _replay_cmd() -> list[str]:
-    return exe("replay", "cvmpc_ros.nodes.replay_node")
+    return node_command("replay")
 
 
 def _write_bag(path: Path) -> list[tuple[str, int, float]]:

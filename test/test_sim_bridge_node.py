@@ -14,8 +14,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from ros_helpers import domain_id, exe, ros_client, spin_until, start_node, stop
+from ros_helpers import domain_id, ros_client, spin_until, start_node, stop
 
+from cvmpc_ros.nodes.processes import node_command
 from cvmpc_ros.robot.config import load_panda_config
 
 REPO = Path(__file__).resolve().parents[1]
@@ -27,7 +28,7 @@ TRACK_TOL = 0.005  # [rad] |q1 - target| after the motion and the hold
 
 
 def _bridge_cmd() -> list[str]:
-    return exe("sim_bridge", "sim_bridge.node")
+    return node_command("sim_bridge")
 
 
 def test_help_exits_zero_and_lists_topics() -> None:

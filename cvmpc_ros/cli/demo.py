@@ -11,15 +11,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
-import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from cvmpc_ros.nodes.processes import interrupt, node_command
 
 
 def register(sub: Any) -> None:
@@ -41,13 +40,6 @@ def register(sub: Any) -> None:
     p.add_argument("--time-limit", type=float, default=8.0, help="[s] simulated time per goal")
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="directory for bags, logs and the PNG")
     p.set_defaults(func=run)
-
-
-def _exe(name: str) -> list[str]:
-    found = shutil.which(name, path=str(Path(sys.executable).parent))
-    return [found] if found else [sys.executable, "-m", {
-        "sim_bridge": "sim_bridge.node", "controller": "cvmpc_ros.nodes.controller_node",
-        "recorder": "cvmpc_ros.nodes.recorder_node", "demonstrator": "cvmpc_ros.nodes.demonstrator_node"}[name]]
 
 
 def summarize_bag(path: Path) -> dict[str, Any]:
@@ -128,10 +120,10 @@ def run(args: argparse.Namespace) -> int:
                PYTHONUNBUFFERED="1")
     common = ["-p", f"object:={args.object}", "-p", "use_sim_time:=true"]
     specs = {
-        "sim_bridge": [*_exe("sim_bridge"), "--ros-args", "-p", "sync:=true", "-p", f"object:={args.object}"],
-        "controller": [*_exe("controller"), "--ros-args", "-p", f"controller:={args.controller}", "-p", "sync:=true",
-                       *common],
-        "recorder": [*_exe("recorder"), "--ros-args", "-p", f"output_dir:={bags}", "-p", "use_sim_time:=true"],
+        "sim_bridge": [*node_command("sim_bridge"), "--ros-args", "-p", "sync:=true", "-p", f"object:={args.object}"],
+        "controller": [*node_command("controller"), "--ros-args", "-p", f"controller:={args.controller}",
+                       "-p", "sync:=true", *common],
+        "recorder": [*node_command("recorder"), "--ros-args", "-p", f"output_dir:={bags}", "-p", "use_sim_time:=true"],
     }
     print(f"cvmpc demo: sim_bridge + controller ({args.controller}) + recorder + demonstrator on ROS_DOMAIN_ID "
           f"{env['ROS_DOMAIN_ID']} (localhost); {args.goals} goals, object {args.object}; logs in {out}")
@@ -140,8 +132,9 @@ def run(args: argparse.Namespace) -> int:
         for name, cmd in specs.items():
             procs[name] = subprocess.Popen(cmd, env=env, stdout=open(out / f"{name}.log", "wb"),
                                            stderr=subprocess.STDOUT)
-        demo = [*_exe("demonstrator"), "--ros-args", "-p", f"episodes:={args.goals}", "-p", f"seed:={args.seed}",
-                "-p", f"controller:={args.controller}", "-p", f"time_limit:={args.time_limit}", *common]
+        demo = [*node_command("demonstrator"), "--ros-args", "-p", f"episodes:={args.goals}",
+                "-p", f"seed:={args.seed}", "-p", f"controller:={args.controller}",
+                "-p", f"time_limit:={args.time_limit}", *common]
         t0 = time.perf_counter()
         with open(out / "demonstrator.log", "wb") as log:
             rc = subprocess.run(demo, env=env, stdout=log, stderr=subprocess.STDOUT,
@@ -150,14 +143,7 @@ def run(args: argparse.Namespace) -> int:
     except subprocess.TimeoutExpired as exc:
         raise CvmpcError(f"the demonstrator did not finish in time; see the logs in {out}") from exc
     finally:
-        for p in procs.values():
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-        for p in procs.values():
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
+        interrupt(procs.values())
     if rc != 0:
         raise CvmpcError(f"the demonstrator exited with {rc}; see {out / 'demonstrator.log'}")
     files = sorted(bags.glob("*.mcap"))

@@ -13,9 +13,7 @@ import argparse
 import json
 import math
 import os
-import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any, cast
@@ -23,13 +21,9 @@ from typing import Any, cast
 import numpy as np
 
 from cvmpc_ros.errors import CvmpcError, InputError
+from cvmpc_ros.nodes.processes import interrupt, node_command
 
 PERIOD_LIMIT_MS = 22.0  #: [ms] a command period above this is late (the issue's target for p95)
-
-
-def _exe(name: str, module: str) -> list[str]:
-    script = Path(sys.executable).parent / name
-    return [str(script)] if script.exists() else [sys.executable, "-m", module]
 
 
 def _cpu_seconds(pid: int) -> float:
@@ -54,16 +48,6 @@ def _machine_busy_seconds() -> float:
 def _self_cpu_seconds() -> float:
     t = os.times()
     return t.user + t.system
-
-
-def _stop(proc: subprocess.Popen[bytes]) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=10)
 
 
 def period_stats(arrivals: np.ndarray, limit_ms: float = PERIOD_LIMIT_MS) -> dict[str, float]:
@@ -122,11 +106,11 @@ def run(args: argparse.Namespace) -> int:
         os.sched_setaffinity(0, rest_cpus)  # before rclpy.init: the DDS threads inherit it
     try:
         procs["sim_bridge"] = subprocess.Popen(
-            [*_exe("sim_bridge", "sim_bridge.node"), "--ros-args", "--params-file", str(cfg / "sim_bridge.yaml"),
+            [*node_command("sim_bridge"), "--ros-args", "--params-file", str(cfg / "sim_bridge.yaml"),
              "-p", "sync:=false", "-p", f"object:={args.object}"],
             env=env, stdout=files["sim_bridge"], stderr=subprocess.STDOUT, preexec_fn=affinity(rest_cpus))
         procs["controller"] = subprocess.Popen(
-            [*_exe("controller", "cvmpc_ros.nodes.controller_node"), "--ros-args", "--params-file",
+            [*node_command("controller"), "--ros-args", "--params-file",
              str(cfg / "controller.yaml"), "-p", "sync:=false", "-p", "use_sim_time:=true",
              "-p", f"controller:={args.controller}", "-p", f"object:={args.object}",
              "-p", f"torch_threads:={args.torch_threads}"],
@@ -323,7 +307,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     finally:
         for p in reversed(list(procs.values())):  # the controller first: no stale halt at the end
-            _stop(p)
+            interrupt([p])
         for f in files.values():
             f.close()
         rclpy.try_shutdown(context=ctx)
