@@ -268,7 +268,6 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 if not 0.0 <= self.output_lead < self.period:
                     raise InputError(f"output_lead {self.output_lead:g} s must be in [0, {self.period:g}) s")
                 self._step_s: deque[float] = deque(maxlen=20)  #: [s] the recent MPC ticks' durations
-                self._late_ms: deque[float] = deque(maxlen=200)  #: [ms] send time - deadline, last 200
                 self._last_target: int | None = None  #: the period the last MPC step was for
                 self._js_lock = threading.Lock()  #: the reader is taken from both threads
                 self._unread: tuple[Any, float] | None = None  #: (state, steady time taken), not yet looped
@@ -279,6 +278,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                                                   daemon=True)
                 self.out_thread.start()
             self._last_status = ""
+            self._late_ms: deque[float] = deque(maxlen=200)  #: real time: [ms] send time - deadline, last 200
             self.get_logger().info(
                 f"controller '{name}' believing '{obj}'{f' mu {mu:g}' if mu > 0 else ''}, "
                 f"{'sync (a step per joint state)' if sync else f'{self.rate:g} Hz timer'}, "
@@ -409,8 +409,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 # no /clock yet: every stamp would read as from the future (a stale-state halt)
                 self.get_logger().info("waiting for /clock (use_sim_time)", once=True)
                 return
-            self.slot_now(ts)  # fixes the grid at the first tick
-            assert self.grid0 is not None
+            if self.grid0 is None:
+                self.grid0 = self.timer_grid_start(ts)
             sched = self.schedule
             for s in sched.take_sent():
                 self.loop.published(s.t, s.cmd)
@@ -448,13 +448,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                                         throttle_duration_sec=1.0)
             self.status_changed()
 
-        def slot_now(self, ts: float) -> int:
-            """Index of the timer period this tick belongs to (the timer's grid, steady clock)."""
+        def timer_grid_start(self, ts: float) -> float:
+            """[s] steady time at which the timer's current period began (``ts`` is in it)."""
             left = self.timer.time_until_next_call()
-            grid = ts + (left * 1e-9 if left is not None else 0.0) - self.period
-            if self.grid0 is None:
-                self.grid0 = grid
-            return round((grid - self.grid0) / self.period)
+            return ts + (left * 1e-9 if left is not None else 0.0) - self.period
 
         def deadline(self, slot: int) -> float:
             """[s] steady time at which the output thread sends ``slot``'s command."""
@@ -518,9 +515,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         def publish_diagnostics(self) -> None:
             level, message, values = self.loop.diagnostics(self.t_steady())
             values = {"controller": self.ctl.spec.name, **values}
-            late = getattr(self, "_late_ms", None)
-            if late:  # real time: how late after its deadline each command was handed to DDS
-                lat = np.asarray(late)
+            if self._late_ms:  # real time: how late after its deadline each command was handed to DDS
+                lat = np.asarray(self._late_ms)
                 values |= {"output_late_ms_p95": float(np.percentile(lat, 95)), "output_late_ms_max": float(lat.max())}
             self.pub_diag.publish(to_diagnostic_array(
                 f"{self.get_name()}: waiter controller", level, message, values,
