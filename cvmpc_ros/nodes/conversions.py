@@ -26,6 +26,7 @@ from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from cvmpc_ros.control import joint_trajectory as jt
 from cvmpc_ros.errors import InputError
 from cvmpc_ros.rotations import rotation_to_quat_wxyz
 
@@ -35,6 +36,7 @@ __all__ = [
     "diagnostic_values",
     "duration_to_sec",
     "joint_state_to_arrays",
+    "joint_trajectory_msg_to_raw",
     "joint_trajectory_to_command",
     "pose_stamped_to_arrays",
     "rotation_to_quat_wxyz",
@@ -45,6 +47,7 @@ __all__ = [
     "to_diagnostic_array",
     "to_joint_state",
     "to_joint_trajectory",
+    "to_joint_trajectory_msg",
     "to_marker_array",
     "to_pose_stamped",
     "to_twist_stamped",
@@ -196,6 +199,42 @@ def to_joint_trajectory(q: Sequence[float] | np.ndarray, dq: Sequence[float] | n
         time_from_start=sec_to_duration(time_from_start),
     )
     return JointTrajectory(header=_header(stamp), joint_names=list(joint_names), points=[pt])
+
+
+# ---------------------------------------------------------------- JointTrajectory (rolling, JTC)
+def joint_trajectory_msg_to_raw(msg: JointTrajectory) -> jt.RawTrajectory:
+    """``trajectory_msgs/JointTrajectory`` -> :class:`~cvmpc_ros.control.joint_trajectory.RawTrajectory`,
+    unchecked (the JTC rules are :func:`sim_bridge.jtc.validate`'s job): joint order, field sizes and
+    values as in the message; stamp and ``time_from_start`` in float seconds."""
+    points = tuple(
+        jt.RawPoint(time_from_start=duration_to_sec(p.time_from_start),
+                    positions=tuple(float(x) for x in p.positions),
+                    velocities=tuple(float(x) for x in p.velocities),
+                    accelerations=tuple(float(x) for x in p.accelerations),
+                    effort=tuple(float(x) for x in p.effort))
+        for p in msg.points)
+    return jt.RawTrajectory(joint_names=tuple(str(n) for n in msg.joint_names),
+                            stamp=time_to_sec(msg.header.stamp), points=points)
+
+
+def to_joint_trajectory_msg(traj: jt.JointTrajectory, joint_names: Sequence[str]) -> JointTrajectory:
+    """:class:`~cvmpc_ros.control.joint_trajectory.JointTrajectory` -> ``trajectory_msgs/JointTrajectory``
+    with ``joint_names`` (the trajectory's joint order). Stamp 0.0 gives a zero header stamp (JTC:
+    start on arrival); each point carries positions, and velocities / accelerations where it has them.
+
+    Raises:
+        InputError: the number of joint names differs from the trajectory's joints, or a stamp is
+            negative / non-finite.
+    """
+    if len(joint_names) != traj.nq:
+        raise InputError(f"JointTrajectory: {len(joint_names)} joint names for {traj.nq} joints")
+    pos, vel, acc = traj.positions.tolist(), traj.velocities.tolist(), traj.accelerations.tolist()
+    points = [
+        JointTrajectoryPoint(positions=pos[i], velocities=vel[i] if traj.has_velocity[i] else [],
+                             accelerations=acc[i] if traj.has_acceleration[i] else [],
+                             time_from_start=sec_to_duration(float(traj.times[i])))
+        for i in range(traj.times.size)]
+    return JointTrajectory(header=_header(float(traj.stamp)), joint_names=list(joint_names), points=points)
 
 
 # ---------------------------------------------------------------- PoseStamped
