@@ -26,7 +26,22 @@ joint_controller:
   kp: [10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0]  #: [1/s^2] (omega_n = 100 rad/s)
   kd: [200.0, 200.0, 200.0, 200.0, 200.0, 200.0, 200.0]               #: [1/s] (critically damped)
 
+tracking:
+  # The simulated robot's joint controller (sim_bridge/tracking.py), at every physics step:
+  #   computed_torque: the joint_controller section above (an ideal, very stiff robot);
+  #   franka_pid: franka_ros2's fr3_arm_controller, a joint_trajectory_controller with the effort
+  #     interface: tau = p e + i integral(e) + d de per joint (control_toolbox PID, |i term| <=
+  #     i_clamp), plus libfranka's gravity compensation of the arm and the tray (the object is
+  #     not compensated: a disturbance, as on the real arm), clipped to the torque limits.
+  mode: computed_torque      #: computed_torque | franka_pid
+  franka_pid:                # franka_bringup's defaults, j1..j7
+    p: [600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0]  #: [N m/rad]
+    d: [30.0, 30.0, 30.0, 30.0, 10.0, 10.0, 5.0]          #: [N m s/rad]
+    i: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]                #: [N m/(rad s)]
+    i_clamp: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]          #: [N m]
+    gravity_compensation: true #: the robot adds the gravity torque of the arm and the tray
+
 simulator:
-  control_period: 0.02       #: [s] one command (q_des, dq_des, ddq_des) per period (50 Hz)
+  control_period: 0.02       #: [s] the clients' command period (50 Hz), a multiple of physics.timestep
   tip_angle_deg: 30.0        #: [deg] object tilt relative to the tray that counts as tipped
   fall_depth: 0.02           #: [m] object origin this far below the tray surface counts as fallen

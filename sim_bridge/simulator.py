@@ -1,23 +1,15 @@
 """A ROS-free lockstep simulator of the waiter scene.
 
-One :meth:`Simulator.step` takes one command ``(q_des, dq_des, ddq_des)`` — the target at the end
-of one control period (default 0.02 s) and the joint acceleration held during it — and advances
-the physics by one period at 1 kHz, with the emulated Franka joint controller
-(:mod:`sim_bridge.joint_controller`) closing the loop at every physics step.
+The physics runs at 1 kHz (``physics.timestep``); at every physics step the simulated robot's
+joint controller (``tracking.mode`` of ``config/sim.yaml``, :mod:`sim_bridge.tracking`: the ideal
+computed-torque loop of :mod:`sim_bridge.joint_controller`, or franka_ros2's effort PID with the
+robot's gravity compensation) closes the loop on a joint target (q, dq, ddq). Two ways to give it
+targets:
 
-Target interpolation inside a period (n = period / timestep physics steps of length h): starting
-from the previous target (q_0, dq_0), the acceleration ``ddq_des`` is held and integrated at 1 kHz
-by semi-implicit Euler, ``dq_j = dq_0 + j h ddq``, ``q_j = q_{j-1} + h dq_j`` — exactly how MuJoCo
-integrates the robot, so a perfectly tracked period ends at (q_n, dq_n). A command integrated at the
-coarse period by the same scheme differs from (q_n, dq_n) by O(h T ddq); that difference is spread
-linearly over the period, ``target_j = (q_j, dq_j) + (j / n) ((q_des, dq_des) - (q_n, dq_n))``, so
-the target lands exactly on the command at the period's end and never drifts.
-
-A client that integrates its accelerations by semi-implicit Euler at the coarse period
-(``q' = q + T (dq + T ddq)``) sends positions that lead the 1 kHz integration by ``T (T - h) / 2 ddq``
-per period (about half a period times the velocity); the linear spreading then shows up as an
-acceleration deviation of roughly ``(T - h) / 2`` times the commanded jerk. :func:`consistent_command`
-gives the command that the 1 kHz integration reproduces exactly (no deviation at all).
+- :meth:`Simulator.follow` asks a trajectory executor (duck-typed :class:`Executor`, e.g.
+  ``sim_bridge.jtc.TrajectoryExecutor``, the emulated joint_trajectory_controller) for the target
+  at every physics step, with the simulation time and the measured state of that step;
+- :meth:`Simulator.track` takes explicit per-step targets.
 
 Ground truth in every :class:`StepResult`: the object's pose in the tray frame, the slip (3-D
 displacement of the object frame's origin in the tray frame since reset), its tilt relative to the
@@ -30,6 +22,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -39,15 +32,16 @@ from cvmpc_ros.objects import ObjectSpec, load_object
 from cvmpc_ros.paths import config_dir
 from cvmpc_ros.robot.config import NQ, PandaConfig, load_panda_config
 from cvmpc_ros.yamlio import Fields, load_yaml
-from sim_bridge.joint_controller import JointController, JointControllerConfig, load_joint_controller_config
+from sim_bridge.joint_controller import JointControllerConfig, load_joint_controller_config
 from sim_bridge.scene import PhysicsConfig, Scene, build_scene, load_physics_config, object_pose_in_tray
+from sim_bridge.tracking import Tracker, TrackingConfig, check_mode, load_tracking_config, make_tracker
 
 
 @dataclass(frozen=True)
 class SimulatorConfig:
     """Section ``simulator`` of ``config/sim.yaml``."""
 
-    control_period: float = 0.02  #: [s] length of one command (a multiple of the physics timestep)
+    control_period: float = 0.02  #: [s] the command period of the clients (a multiple of the physics timestep)
     tip_angle_deg: float = 30.0  #: [deg] object tilt relative to the tray that counts as tipped
     fall_depth: float = 0.02  #: [m] object origin this far below the tray surface counts as fallen
     source: Path | None = None  #: the YAML file it came from
@@ -72,13 +66,14 @@ def load_simulator_config(path: str | Path | None = None) -> SimulatorConfig:
 
 @dataclass(frozen=True)
 class StepResult:
-    """The state after a reset or one control period (world frame = robot base ``panda_link0``).
+    """The state after a reset, :meth:`Simulator.follow` or :meth:`Simulator.track` (world frame =
+    robot base ``panda_link0``).
 
     Attributes:
         time: [s] simulated time since reset.
         q, dq: (7,) [rad, rad/s] measured joint positions and velocities.
         ddq: (7,) [rad/s^2] measured joint accelerations (of the last physics step).
-        ddq_cmd: (7,) [rad/s^2] the commanded acceleration of the period (zeros after reset).
+        ddq_cmd: (7,) [rad/s^2] the desired acceleration of the last physics step (zeros after reset).
         tau: (7,) [N m] joint torques of the last physics step.
         tray_pos: (3,) [m] tray-frame origin in the world; tray_quat: (4,) w-x-y-z world <- tray.
         object_pos: (3,) [m] object frame {B} in the tray frame; object_quat: (4,) tray <- object.
@@ -86,7 +81,7 @@ class StepResult:
         tilt_deg: [deg] angle between the object's z axis and the tray normal.
         tipped: tilt above the configured angle.
         fallen: the object's CoM left the tray's footprint or it dropped below the tray surface.
-        saturated: (7,) bool, joints whose torque hit its limit at some step of the period.
+        saturated: (7,) bool, joints whose torque hit its limit at some step of the call.
     """
 
     time: float
@@ -106,9 +101,6 @@ class StepResult:
     saturated: np.ndarray
 
 
-Command = tuple[np.ndarray, np.ndarray, np.ndarray] | Sequence[Sequence[float]] | np.ndarray
-
-
 def _vec(v: object, name: str, n: int = NQ) -> np.ndarray:
     try:
         a = np.asarray(v, dtype=np.float64)
@@ -121,24 +113,13 @@ def _vec(v: object, name: str, n: int = NQ) -> np.ndarray:
     return a
 
 
-def consistent_command(q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, period: float = 0.02,
-                       timestep: float = 0.001) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The command reached by holding ``ddq`` for one period from (q, dq), integrated at 1 kHz.
+class Executor(Protocol):
+    """What :meth:`Simulator.follow` needs of a trajectory executor (``sim_bridge.jtc.TrajectoryExecutor``)."""
 
-    Semi-implicit Euler over n = period / timestep steps of h: ``dq' = dq + T ddq`` and
-    ``q' = q + T dq + ddq T (T + h) / 2``. A stream of such commands is tracked with no
-    interpolation correction (see the module docstring).
-
-    Args:
-        q, dq, ddq: (7,) [rad, rad/s, rad/s^2] the target at the start of the period and the
-            acceleration held during it.
-
-    Returns:
-        (q_des, dq_des, ddq) at the end of the period.
-    """
-    T, h = period, timestep
-    q, dq, ddq = (np.asarray(v, dtype=np.float64) for v in (q, dq, ddq))
-    return q + T * dq + ddq * (T * (T + h) / 2.0), dq + T * ddq, ddq.copy()
+    def update(self, t: float, q_meas: np.ndarray,
+               dq_meas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The desired (q, dq, ddq) (7,) [rad, rad/s, rad/s^2] at time ``t`` [s], given the measured state."""
+        ...
 
 
 class Simulator:
@@ -146,18 +127,26 @@ class Simulator:
 
     Args:
         object: the object (shipped name, YAML path or ObjectSpec); :meth:`reset` may change it.
-        panda_cfg, physics, controller, config: the configs (defaults from ``config/``).
+        panda_cfg, physics, controller, config, tracking_config: the configs (defaults from
+            ``config/``; ``controller`` holds the gains of the computed-torque mode).
+        tracking: overrides ``tracking.mode``: 'computed_torque' or 'franka_pid'.
 
-    Call :meth:`reset` before the first :meth:`step`.
+    Raises:
+        ConfigError: an unknown tracking mode (listing the choices), a control period that is not
+            a multiple of the physics timestep.
     """
 
     def __init__(self, object: str | Path | ObjectSpec = "cube", *, panda_cfg: PandaConfig | None = None,
                  physics: PhysicsConfig | None = None, controller: JointControllerConfig | None = None,
-                 config: SimulatorConfig | None = None):
+                 config: SimulatorConfig | None = None, tracking: str | None = None,
+                 tracking_config: TrackingConfig | None = None):
         self.panda_cfg = panda_cfg if panda_cfg is not None else load_panda_config()
         self.physics = physics if physics is not None else load_physics_config()
         self.controller_cfg = controller if controller is not None else load_joint_controller_config()
         self.config = config if config is not None else load_simulator_config()
+        self.tracking_cfg = tracking_config if tracking_config is not None else load_tracking_config()
+        self.tracking: str = (check_mode(tracking, field="tracking") if tracking is not None
+                              else self.tracking_cfg.mode)  #: the joint controller's mode
         n = self.config.control_period / self.physics.timestep
         if abs(n - round(n)) > 1e-9 or round(n) < 1:
             raise ConfigError(
@@ -177,8 +166,7 @@ class Simulator:
         self.scene: Scene = build_scene(obj, self.panda_cfg, physics=self.physics)
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
-        self.controller = JointController(self.model, self.scene.robot_qpos, self.scene.robot_dof,
-                                          self.controller_cfg, self.panda_cfg.limits.torque)
+        self.controller: Tracker = self._make_controller()
         self._qa = self.scene.robot_qpos
         self._da = self.scene.robot_dof
         self._oq = self.scene.object_qpos
@@ -186,6 +174,11 @@ class Simulator:
                 for n in self.panda_cfg.joint_names]
         self._q_lo = self.model.jnt_range[jids, 0].copy()  # [rad] URDF position limits
         self._q_hi = self.model.jnt_range[jids, 1].copy()
+
+    def _make_controller(self) -> Tracker:
+        return make_tracker(self.tracking, self.model, self.scene.robot_qpos, self.scene.robot_dof,
+                            computed_torque=self.controller_cfg, tracking=self.tracking_cfg,
+                            torque_limit=self.panda_cfg.limits.torque, dt=self.physics.timestep)
 
     @property
     def object(self) -> ObjectSpec:
@@ -235,8 +228,7 @@ class Simulator:
         d.qpos[self._oq + 3:self._oq + 7] = d.xquat[tb]
         d.qvel[:] = 0.0
         mujoco.mj_forward(m, d)
-        self._q_t = q0.copy()  # the current target (q, dq)
-        self._dq_t = np.zeros(NQ)
+        self.controller = self._make_controller()  # no state (PID integral) carried over
         self._ddq_cmd = np.zeros(NQ)
         self._tau = np.zeros(NQ)
         self._saturated = np.zeros(NQ, dtype=bool)
@@ -244,34 +236,46 @@ class Simulator:
         return self.result()
 
     # ---------------------------------------------------------------- stepping
-    def step(self, command: Command) -> StepResult:
-        """Advance one control period tracking ``command = (q_des, dq_des, ddq_des)``.
+    def follow(self, executor: Executor, n: int) -> StepResult:
+        """Advance ``n`` physics steps tracking the targets of a trajectory executor.
+
+        At each physics step (after ``mj_step1``), ``executor.update(t, q, dq)`` is called with the
+        simulation time of that step's start [s] and the measured joint state; the joint controller
+        tracks the (q, dq, ddq) it returns during the step (the robot side of a JTC at 1 kHz).
 
         Args:
-            command: three (7,) arrays [rad, rad/s, rad/s^2] (or a (3, 7) array): the target at
-                the end of the period and the acceleration held during it.
+            executor: anything with ``update(t, q_meas, dq_meas) -> (q, dq, ddq)`` (:class:`Executor`).
+            n: the number of physics steps, >= 1.
 
         Raises:
-            InputError: wrong shape or non-finite values (nothing is simulated then).
+            InputError: n < 1, or a target of the wrong shape or non-finite (the physics step of that
+                target is not taken; the steps before it stand).
         """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise InputError(f"n: expected an integer >= 1, got {n!r}")
+        m, d, ctrl = self.model, self.data, self.controller
+        qa, da = self._qa, self._da
+        sat = np.zeros(NQ, dtype=bool)
+        tau, ddq = self._tau, self._ddq_cmd
         try:
-            q_des_raw, dq_des_raw, ddq_raw = command
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"command: expected (q_des, dq_des, ddq_des), got {command!r}") from exc
-        q_des = _vec(q_des_raw, "q_des")
-        dq_des = _vec(dq_des_raw, "dq_des")
-        ddq = _vec(ddq_raw, "ddq_des")
-
-        n, h = self.substeps, self.physics.timestep
-        j = np.arange(n + 1, dtype=np.float64)[:, None]  # target at the start of each substep, and the end
-        dq_int = self._dq_t + ddq * (j * h)
-        q_int = self._q_t + h * np.cumsum(np.vstack([np.zeros((1, NQ)), dq_int[1:]]), axis=0)
-        frac = j / n
-        q_tgt = q_int + frac * (q_des - q_int[-1])
-        dq_tgt = dq_int + frac * (dq_des - dq_int[-1])
-        res = self._track(q_tgt[:n], dq_tgt[:n], np.broadcast_to(ddq, (n, NQ)))
-        self._q_t, self._dq_t, self._ddq_cmd = q_des, dq_des, ddq
-        return res
+            for _ in range(int(n)):
+                mujoco.mj_step1(m, d)
+                target = executor.update(float(d.time), d.qpos[qa].copy(), d.qvel[da].copy())
+                try:
+                    q_raw, dq_raw, ddq_raw = target
+                except (TypeError, ValueError) as exc:
+                    raise InputError(f"executor target: expected (q, dq, ddq), got {target!r}") from exc
+                q_t = _vec(q_raw, "executor q")
+                dq_t = _vec(dq_raw, "executor dq")
+                ddq_t = _vec(ddq_raw, "executor ddq")
+                tau = ctrl.torque(d, q_t, dq_t, ddq_t)
+                sat |= ctrl.saturated
+                d.ctrl[:NQ] = tau
+                mujoco.mj_step2(m, d)
+                ddq = ddq_t
+        finally:
+            self._tau, self._ddq_cmd, self._saturated = tau, ddq.copy(), sat
+        return self.result()
 
     def track(self, q_tgt: np.ndarray, dq_tgt: np.ndarray, ddq_tgt: np.ndarray) -> StepResult:
         """Advance ``len(q_tgt)`` physics steps following explicit per-step joint targets.
@@ -295,9 +299,7 @@ class Simulator:
             arrs.append(a)
         if not arrs[0].shape == arrs[1].shape == arrs[2].shape:
             raise InputError(f"targets of different lengths: {[a.shape[0] for a in arrs]}")
-        res = self._track(*arrs)
-        self._q_t, self._dq_t, self._ddq_cmd = arrs[0][-1].copy(), arrs[1][-1].copy(), arrs[2][-1].copy()
-        return res
+        return self._track(*arrs)
 
     def _track(self, q_tgt: np.ndarray, dq_tgt: np.ndarray, ddq_tgt: np.ndarray) -> StepResult:
         m, d, ctrl = self.model, self.data, self.controller
@@ -311,6 +313,7 @@ class Simulator:
             mujoco.mj_step2(m, d)
         self._tau = tau
         self._saturated = sat
+        self._ddq_cmd = ddq_tgt[-1].copy()
         return self.result()
 
     # ---------------------------------------------------------------- ground truth
