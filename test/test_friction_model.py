@@ -52,7 +52,11 @@ def test_wrench_balances_and_pinv_matches_grasp_matrix() -> None:
 
 
 def test_cost_agrees_with_simulator_slip() -> None:
-    """Bang-bang joint motions of random direction and size: predicted violation vs simulated slip."""
+    """Bang-bang joint motions of random direction and size: predicted violation vs simulated slip.
+
+    Each motion holds a joint acceleration per 20 ms period (accelerate, decelerate, stop), exactly
+    integrated; the simulator tracks it sampled at every 1 kHz physics step (:meth:`Simulator.track`).
+    """
     pytest.importorskip("mujoco")
     from cvmpc_ros.robot.model import build_panda_model
     from sim_bridge.simulator import Simulator
@@ -64,6 +68,8 @@ def test_cost_agrees_with_simulator_slip() -> None:
     sim = Simulator(obj)
     rng = np.random.default_rng(7)
     dt, n_half = 0.02, 12
+    n_sub = sim.substeps
+    tau = dt / n_sub * np.arange(n_sub)[:, None]  # [s] physics-step start times within a period
     agree, cases = 0, []
     for k in range(24):
         u = rng.normal(size=7)
@@ -73,14 +79,18 @@ def test_cost_agrees_with_simulator_slip() -> None:
         q, dq = res.q.copy(), np.zeros(7)
         viol = 0.0
         for step in range(3 * n_half):
-            ddq = scale * u * (1.0 if step < n_half else -1.0 if step < 2 * n_half else 0.0)
+            ddq = scale * u * (1.0 if step < n_half else -1.0)
             if step >= 2 * n_half:
                 ddq = -dq / dt  # stop
-            dq = dq + ddq * dt
-            q = q + dq * dt
-            st = kin(torch.tensor(q), torch.tensor(dq), torch.tensor(ddq))
-            viol = max(viol, float(model.violation(st)))
-            res = sim.step((q, dq, ddq))
+            q_tgt = q + dq * tau + 0.5 * ddq * tau ** 2
+            dq_tgt = dq + ddq * tau
+            q, dq = q + dq * dt + 0.5 * ddq * dt * dt, dq + ddq * dt
+            if step >= 2 * n_half:
+                dq = np.zeros(7)
+            for qs, dqs in ((q_tgt[0], dq_tgt[0]), (q, dq)):  # both ends of the period
+                st = kin(torch.tensor(qs), torch.tensor(dqs), torch.tensor(ddq))
+                viol = max(viol, float(model.violation(st)))
+            res = sim.track(q_tgt, dq_tgt, np.broadcast_to(ddq, (n_sub, 7)))
         predicted = viol > 0.0
         slipped = res.slip > 0.002 or res.tipped
         agree += int(predicted == slipped)
