@@ -1,7 +1,8 @@
-"""The lockstep simulator: determinism, reset, input validation, joint tracking, ground truth."""
+"""The lockstep simulator: determinism, reset, input validation, following an executor, joint tracking, ground truth."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -12,15 +13,29 @@ from cvmpc_ros.errors import ConfigError, InputError, NotFoundError
 from cvmpc_ros.objects import ObjectSpec
 from cvmpc_ros.paths import config_dir
 from cvmpc_ros.robot.model import PandaModel
-from sim_bridge.bench import bench_physics, fast_trajectory, tracking_report
+from sim_bridge.bench import bench_physics, executor, fast_trajectory, tracking_report
 from sim_bridge.joint_controller import load_joint_controller_config
 from sim_bridge.scene import load_physics_config
-from sim_bridge.simulator import Simulator, StepResult, consistent_command, load_simulator_config
+from sim_bridge.simulator import Simulator, StepResult, load_simulator_config
+from sim_bridge.tracking import load_tracking_config
 
-#: [rad] bounds on the joint tracking error over the fast 5 s trajectory (0.8 x velocity and
-#: acceleration limits), measured at the end of every control period against q_des.
+#: [rad] bounds on the joint tracking error (computed torque) over the fast 5 s trajectory (0.8 x
+#: velocity and acceleration limits, through the JTC executor), measured at the end of every
+#: control period against the analytic motion.
 MAX_TRACKING_ERROR = 1e-3
 RMS_TRACKING_ERROR = 2e-4
+
+
+class Motion:
+    """A stand-in trajectory executor: the analytic motion ``f(t) -> (q, dq, ddq)``, whatever is measured."""
+
+    def __init__(self, f: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]]):
+        self.f = f
+        self.times: list[float] = []
+
+    def update(self, t: float, q_meas: np.ndarray, dq_meas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        self.times.append(t)
+        return self.f(t)
 
 
 @pytest.fixture(scope="module")
@@ -28,19 +43,17 @@ def sim() -> Simulator:
     return Simulator("cube")
 
 
-def gentle(sim: Simulator, n: int, seed: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """n commands of a smooth random joint motion from the current state (the object stays)."""
+def gentle(sim: Simulator, seed: int) -> Motion:
+    """A smooth random joint motion from the current state (at rest; the object stays on the tray)."""
     r = np.random.default_rng(seed)
-    q = sim.result().q.copy()
-    dq = np.zeros(7)
-    T = sim.config.control_period
-    cmds = []
-    for k in range(n):
-        ddq = 1.5 * np.sin(0.3 * k + r.uniform(0, 2 * np.pi, 7)) - 2.0 * dq  # bounded, damped
-        dq = dq + ddq * T
-        q = q + dq * T
-        cmds.append((q.copy(), dq.copy(), ddq.copy()))
-    return cmds
+    q0, t0 = sim.result().q.copy(), sim.time
+    amp, w = r.uniform(0.05, 0.1, 7) * r.choice([-1.0, 1.0], 7), r.uniform(1.0, 2.0, 7)
+
+    def f(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # from rest, ddq = amp w^2 sin(w t)
+        wt = w * (t - t0)
+        return q0 + amp * (wt - np.sin(wt)), amp * w * (1.0 - np.cos(wt)), amp * w * w * np.sin(wt)
+
+    return Motion(f)
 
 
 def _same(a: StepResult, b: StepResult) -> bool:
@@ -50,28 +63,43 @@ def _same(a: StepResult, b: StepResult) -> bool:
 
 def test_deterministic_for_a_seed(sim: Simulator) -> None:
     sim.reset(seed=7)
-    cmds = gentle(sim, 40, seed=3)
-    first = [sim.step(c) for c in cmds]
+    ex = gentle(sim, seed=3)
+    first = [sim.follow(ex, sim.substeps) for _ in range(40)]
     other = Simulator("cube")
     other.reset(seed=7)
-    second = [other.step(c) for c in cmds]
+    ex = gentle(other, seed=3)
+    second = [other.follow(ex, other.substeps) for _ in range(40)]
     bad = [k for k, (a, b) in enumerate(zip(first, second, strict=True)) if not _same(a, b)]
     assert not bad, f"trajectories differ at periods {bad[:5]} (max q diff "\
         f"{max(np.abs(first[k].q - second[k].q).max() for k in bad):.3e} rad)"
     assert first[-1].slip < 1e-3 and not first[-1].fallen, f"gentle motion slipped {first[-1].slip} m"
 
 
+def test_follow_asks_the_executor_at_every_physics_step(sim: Simulator) -> None:
+    r0 = sim.reset()
+    ex = gentle(sim, seed=1)
+    r = sim.follow(ex, 25)
+    h = sim.physics.timestep
+    assert np.allclose(ex.times, h * np.arange(25), rtol=0, atol=1e-12), f"update times {ex.times[:4]}..."
+    assert r.time == pytest.approx(25 * h) and not np.array_equal(r.q, r0.q)
+    assert np.array_equal(r.ddq_cmd, ex.f(ex.times[-1])[2]), f"ddq_cmd {r.ddq_cmd} is not the last desired ddq"
+    q, dq, ddq = ex.f(ex.times[-1])
+    r2 = sim.track(q[None], dq[None], ddq[None] + 1.0)
+    assert np.array_equal(r2.ddq_cmd, ddq + 1.0), "track: ddq_cmd is not the last target's acceleration"
+
+
 def test_reset_puts_everything_back(sim: Simulator) -> None:
     r0 = sim.reset(seed=1)
-    cmds = gentle(sim, 30, seed=5)
-    run1 = [sim.step(c) for c in cmds]
+    ex = gentle(sim, seed=5)
+    run1 = [sim.follow(ex, sim.substeps) for _ in range(30)]
     assert run1[-1].time == pytest.approx(30 * 0.02), f"time {run1[-1].time}"
     moved = float(np.abs(run1[-1].q - r0.q).max())
-    assert moved > 1e-2, f"the commands barely moved the arm ({moved} rad)"
+    assert moved > 1e-2, f"the motion barely moved the arm ({moved} rad)"
     r1 = sim.reset(seed=1)
     assert _same(r0, r1) and r1.time == 0.0 and r1.slip == 0.0, f"reset state differs: {r0} vs {r1}"
     assert np.array_equal(r1.dq, np.zeros(7)), f"dq after reset {r1.dq}"
-    run2 = [sim.step(c) for c in cmds]
+    ex = gentle(sim, seed=5)
+    run2 = [sim.follow(ex, sim.substeps) for _ in range(30)]
     assert all(_same(a, b) for a, b in zip(run1, run2, strict=True)), "a rerun after reset differs"
 
 
@@ -83,14 +111,31 @@ def test_reset_puts_everything_back(sim: Simulator) -> None:
         lambda q: (q, np.zeros(7), np.array([0, 0, 0, -np.inf, 0, 0, 0.0])),
         lambda q: (q[:6], np.zeros(7), np.zeros(7)),
         lambda q: (q, np.zeros(7)),
-        lambda q: "not a command",
+        lambda q: "not a target",
     ],
 )
-def test_rejects_bad_commands(sim: Simulator, bad) -> None:  # type: ignore[no-untyped-def]
+def test_rejects_bad_targets(sim: Simulator, bad) -> None:  # type: ignore[no-untyped-def]
     r0 = sim.reset()
     with pytest.raises(InputError):
-        sim.step(bad(r0.q))
-    assert sim.time == 0.0 and np.array_equal(sim.result().q, r0.q), "a rejected command changed the state"
+        sim.follow(Motion(lambda t: bad(r0.q)), 5)
+    assert sim.time == 0.0 and np.array_equal(sim.result().q, r0.q), "a rejected target changed the state"
+    try:
+        arrs = [np.asarray(v, dtype=np.float64)[None] for v in bad(r0.q)]
+    except (TypeError, ValueError):
+        return
+    if len(arrs) == 3:
+        with pytest.raises(InputError):
+            sim.track(*arrs)
+        assert sim.time == 0.0 and np.array_equal(sim.result().q, r0.q), "a rejected target changed the state"
+
+
+def test_follow_rejects_a_bad_step_count(sim: Simulator) -> None:
+    r0 = sim.reset()
+    hold = Motion(lambda t: (r0.q, np.zeros(7), np.zeros(7)))
+    for n in (0, -1, 2.0, True):
+        with pytest.raises(InputError):
+            sim.follow(hold, n)  # type: ignore[arg-type]
+    assert sim.time == 0.0 and not hold.times
 
 
 def test_reset_starts_and_objects(sim: Simulator, panda: PandaModel) -> None:
@@ -117,13 +162,15 @@ def test_reset_starts_and_objects(sim: Simulator, panda: PandaModel) -> None:
     sim.reset(object="cube")
 
 
-def test_hold_keeps_object(sim: Simulator) -> None:
+@pytest.mark.parametrize("mode", ["computed_torque", "franka_pid"])
+def test_hold_keeps_object(mode: str) -> None:
+    sim = Simulator("cube", tracking=mode)
     r0 = sim.reset()
-    for _ in range(25):
-        r = sim.step((r0.q, np.zeros(7), np.zeros(7)))
+    ex = executor(sim)  # the JTC holding the reset pose, no trajectory
+    r = sim.follow(ex, 500)
     err = float(np.abs(r.q - r0.q).max())
-    assert r.slip < 1e-3 and not (r.tipped or r.fallen), f"slip {r.slip * 1e3:.4f} mm in 0.5 s holding still"
-    assert err < 1e-3, f"holding still, joint error {err:.2e} rad"
+    assert r.slip < 1e-3 and not (r.tipped or r.fallen), f"{mode}: slip {r.slip * 1e3:.4f} mm in 0.5 s holding still"
+    assert err < 1e-3, f"{mode}: holding still, joint error {err:.2e} rad"
 
 
 def test_tracking_error_on_fast_trajectory() -> None:
@@ -138,40 +185,32 @@ def test_tracking_error_on_fast_trajectory() -> None:
 
 def test_fast_trajectory_reaches_limits_and_throws_the_object(sim: Simulator) -> None:
     sim.reset()
-    cmds = fast_trajectory(sim)
-    dq = np.abs(np.array([c[1] for c in cmds])).max(axis=0)
+    traj = fast_trajectory(sim)
+    dq = np.abs(traj.velocities).max(axis=0)
     vmax = np.array(sim.panda_cfg.limits.velocity)
     assert np.all(dq > 0.75 * vmax) and np.all(dq <= vmax), f"peak |dq| {dq} vs limits {vmax}"
-    flags = [sim.step(c) for c in cmds]
+    ex = executor(sim, traj, allow_nonzero_end=True)
+    flags = [sim.follow(ex, sim.substeps) for _ in range(len(traj.times))]
     first_bad = next((k for k, r in enumerate(flags) if r.slip > 0.02), None)
     assert first_bad is not None and flags[-1].fallen, "a near-limit trajectory must throw the cube off"
     assert flags[-1].slip > 0.02, f"slip {flags[-1].slip}"
 
 
-def _acceleration_deviation(sim: Simulator, consistent: bool) -> float:
-    """Max |measured - commanded ddq| [rad/s^2] over a smooth 0.6 s motion (after 0.1 s)."""
-    r = sim.reset()
-    q, dq = r.q.copy(), np.zeros(7)
-    T, h = sim.config.control_period, sim.physics.timestep
-    signs = np.array([1, 1, -1, 1, -1, 1, 1.0])
-    devs = []
-    for k in range(30):
-        ddq = 2.0 * signs * np.sin(4.0 * k * T)
-        if consistent:
-            q, dq, _ = consistent_command(q, dq, ddq, T, h)
-        else:  # semi-implicit Euler at the coarse period
-            dq = dq + T * ddq
-            q = q + T * dq
-        devs.append(float(np.abs(sim.step((q, dq, ddq)).ddq - ddq).max()))
-    return max(devs[5:])
-
-
 def test_measured_acceleration_follows_command() -> None:
+    """Computed torque on a light object: the measured ddq is the desired ddq of the trajectory."""
     light = Simulator(ObjectSpec("feather", "box", (0.05, 0.05, 0.05), 1e-4, 0.3))
-    exact = _acceleration_deviation(light, consistent=True)
-    coarse = _acceleration_deviation(light, consistent=False)
-    assert exact < 0.05, f"consistent commands: measured ddq deviates by {exact:.4f} rad/s^2 (ddq up to 2)"
-    assert coarse < 0.5, f"coarse semi-implicit commands: ddq deviates by {coarse:.4f} rad/s^2 (ddq up to 2)"
+    light.reset()
+    signs = np.array([1, 1, -1, 1, -1, 1, 1.0])
+    w = 4.0  # [rad/s]
+    q0 = light.result().q.copy()
+
+    def f(t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # ddq = 2 sin(w t), from rest
+        a = 2.0 * signs / w ** 2
+        return q0 + a * (w * t - np.sin(w * t)), a * w * (1.0 - np.cos(w * t)), a * w * w * np.sin(w * t)
+
+    ex = Motion(f)
+    devs = [float(np.abs((r := light.follow(ex, light.substeps)).ddq - r.ddq_cmd).max()) for _ in range(30)]
+    assert max(devs) < 0.05, f"measured ddq deviates from the desired by {max(devs):.4f} rad/s^2 (ddq up to 2)"
 
 
 def test_bench_physics_reports_speed() -> None:
@@ -190,6 +229,7 @@ def test_sim_config_errors_name_field_and_file(tmp_path: Path) -> None:
         (("joint_controller", "kp"), [1.0] * 6, "joint_controller.kp", load_joint_controller_config),
         (("joint_controller", "kd"), [-1.0] * 7, "joint_controller.kd[0]", load_joint_controller_config),
         (("simulator", "control_period"), -0.02, "simulator.control_period", load_simulator_config),
+        (("tracking", "mode"), "stiff", "tracking.mode", load_tracking_config),
     ]
     for (sec, key), value, field, loader in cases:
         data = yaml.safe_load(yaml.safe_dump(base))

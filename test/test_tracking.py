@@ -117,7 +117,7 @@ def test_franka_pid_tracks_a_smooth_trajectory_less_tightly_than_computed_torque
 def test_follow_equals_track_with_presampled_targets(mode: str) -> None:
     sim = Simulator("cube", tracking=mode)
     r0 = sim.reset()
-    T, n = sim.config.control_period, 400
+    T, n = sim.config.control_period, 800
     traj = rolling(0.0, T, *min_jerk(r0.q, T * np.arange(1, round(MOVE_SECONDS / T) + 1)))
     ex = _executor(sim)
     ex.receive(traj, sim.time)
