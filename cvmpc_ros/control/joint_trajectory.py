@@ -25,6 +25,7 @@ from __future__ import annotations
 import bisect
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -32,6 +33,7 @@ from cvmpc_ros.errors import InputError
 
 __all__ = [
     "JointTrajectory",
+    "Point",
     "RawPoint",
     "RawTrajectory",
     "Spline",
@@ -184,7 +186,8 @@ def _horner(coef: np.ndarray, s: np.ndarray) -> np.ndarray:
     return r
 
 
-Point = tuple[np.ndarray, np.ndarray, np.ndarray, bool, bool]  #: (pos, vel, acc, has_vel, has_acc)
+#: (pos, vel, acc, has_vel, has_acc): (nq,) array-likes and two flags
+Point = tuple[Any, Any, Any, bool, bool]
 
 
 def interpolate(t_a: float, a: Point, t_b: float, b: Point,
