@@ -178,3 +178,46 @@ def test_pose_normalises_and_rejects_zero() -> None:
     msg.pose.position.x = math.nan
     with pytest.raises(InputError):
         pose_stamped_to_arrays(msg)
+
+
+# ---------------------------------------------------------------- rolling JTC trajectories
+def test_joint_trajectory_msg_round_trip() -> None:
+    from cvmpc_ros.control.joint_trajectory import rolling
+    from cvmpc_ros.nodes.conversions import joint_trajectory_msg_to_raw, to_joint_trajectory_msg
+
+    rng = np.random.default_rng(0)
+    q, dq, ddq = (rng.normal(0.0, 1.0, (5, 7)) for _ in range(3))
+    traj = rolling(12.345678901, 0.02, q, dq, ddq)
+    msg = to_joint_trajectory_msg(traj, NAMES)
+    assert isinstance(msg, JointTrajectory) and list(msg.joint_names) == NAMES
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 345678901)
+    assert (msg.points[2].time_from_start.sec, msg.points[2].time_from_start.nanosec) == (0, 60_000_000)
+    raw = joint_trajectory_msg_to_raw(msg)
+    assert raw.joint_names == tuple(NAMES) and raw.stamp == pytest.approx(12.345678901, abs=1e-9)
+    assert [p.time_from_start for p in raw.points] == pytest.approx(list(traj.times), abs=1e-12)
+    for i, p in enumerate(raw.points):
+        assert p.positions == tuple(q[i]) and p.velocities == tuple(dq[i]) and p.accelerations == tuple(ddq[i])
+        assert p.effort == ()
+    # a real message goes through the independent JTC-rules checker (last point at rest)
+    from jtc_rules import violations
+
+    assert violations(msg, NAMES, 12.4) == ["last point not at rest"]
+    dq[-1] = 0.0
+    assert violations(to_joint_trajectory_msg(rolling(12.3, 0.02, q, dq, ddq), NAMES), NAMES, 12.4) == []
+
+
+def test_joint_trajectory_msg_zero_stamp_and_missing_fields() -> None:
+    from cvmpc_ros.control.joint_trajectory import JointTrajectory as Traj
+    from cvmpc_ros.nodes.conversions import joint_trajectory_msg_to_raw, to_joint_trajectory_msg
+
+    traj = Traj(stamp=0.0, times=np.array([0.1, 0.2]), positions=np.ones((2, 7)), velocities=np.zeros((2, 7)),
+                accelerations=np.zeros((2, 7)), has_velocity=np.array([False, True]),
+                has_acceleration=np.array([False, False]))
+    msg = to_joint_trajectory_msg(traj, NAMES)
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 0)
+    assert len(msg.points[0].velocities) == 0 and len(msg.points[1].velocities) == 7
+    assert all(len(p.accelerations) == 0 for p in msg.points)
+    raw = joint_trajectory_msg_to_raw(msg)
+    assert raw.stamp == 0.0 and raw == traj.to_raw(NAMES)
+    with pytest.raises(InputError):
+        to_joint_trajectory_msg(traj, NAMES[:6])
