@@ -30,14 +30,19 @@ def joint_state(t_ns: int, names: Sequence[str], q: np.ndarray, dq: np.ndarray,
         effort=np.asarray(effort if effort is not None else [], dtype=np.float64))
 
 
-def joint_command(t_ns: int, names: Sequence[str], q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
-                  dt: float) -> Any:
-    point = msg_class("trajectory_msgs/msg/JointTrajectoryPoint")(
-        positions=np.asarray(q, dtype=np.float64), velocities=np.asarray(dq, dtype=np.float64),
-        accelerations=np.asarray(ddq, dtype=np.float64), effort=np.zeros(0, dtype=np.float64),
-        time_from_start=msg_class("builtin_interfaces/msg/Duration")(sec=0, nanosec=round(dt * 1e9)))
-    return msg_class("trajectory_msgs/msg/JointTrajectory")(header=header(t_ns), joint_names=list(names),
-                                                            points=[point])
+def joint_command(stamp_ns: int, names: Sequence[str], times: np.ndarray, q: np.ndarray, dq: np.ndarray,
+                  ddq: np.ndarray) -> Any:
+    """A rolling trajectory: header stamp ``stamp_ns``, points at ``times`` (M,) [s] after it with
+    (M, nq) positions, velocities and accelerations."""
+    dur = msg_class("builtin_interfaces/msg/Duration")
+    pt = msg_class("trajectory_msgs/msg/JointTrajectoryPoint")
+    points = [pt(positions=np.asarray(q[i], dtype=np.float64), velocities=np.asarray(dq[i], dtype=np.float64),
+                 accelerations=np.asarray(ddq[i], dtype=np.float64), effort=np.zeros(0, dtype=np.float64),
+                 time_from_start=dur(sec=round(times[i] * 1e9) // 1_000_000_000,
+                                     nanosec=round(times[i] * 1e9) % 1_000_000_000))
+              for i in range(len(times))]
+    return msg_class("trajectory_msgs/msg/JointTrajectory")(header=header(stamp_ns), joint_names=list(names),
+                                                            points=points)
 
 
 def pose_stamped(t_ns: int, frame: str, p: np.ndarray, quat_wxyz: np.ndarray) -> Any:

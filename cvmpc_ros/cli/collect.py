@@ -33,6 +33,8 @@ def register(sub: Any) -> None:
                    help="draw the nominal mu per episode uniformly in [mu, MU_MAX]: a demonstrator that "
                         "is sometimes over-confident, so the data holds slips as well as successes")
     p.add_argument("--time-limit", type=float, default=8.0, help="[s] per episode")
+    p.add_argument("--tracking", choices=("computed_torque", "franka_pid"), default=None,
+                   help="how the simulated arm tracks the trajectory (default: config/sim.yaml)")
     p.add_argument("--workers", type=int, default=2)
     p.set_defaults(func=run)
 
@@ -55,7 +57,8 @@ def run(args: argparse.Namespace) -> int:
     if existing:
         raise InputError(f"{args.output_dir} already holds {len(existing)} episode bags; bags are never "
                          "overwritten — choose a new directory")
-    cfg = CollectConfig(output_dir=args.output_dir, episodes=args.episodes, object=args.object, start=args.start,
+    cfg = CollectConfig(tracking=args.tracking, output_dir=args.output_dir, episodes=args.episodes,
+                        object=args.object, start=args.start,
                         seed=args.seed, controller=args.controller, mu=args.mu, mu_max=args.mu_max,
                         time_limit=args.time_limit, workers=args.workers)
     bar = tqdm(total=args.episodes, desc="collect", unit="ep", file=sys.stderr)

@@ -37,6 +37,9 @@ def register(sub: Any) -> None:
     p.add_argument("--weight", type=float, default=None,
                    help="CV-MPC: weight of the value-ensemble term (> 0; its effective weight is about "
                         "weight / lambda, so keep weight * lambda fixed to vary only the pessimism)")
+    p.add_argument("--tracking", choices=("computed_torque", "franka_pid"), default=None,
+                   help="how the simulated arm tracks the trajectory: the ideal computed-torque loop, or "
+                        "franka_ros2's effort PID of fr3_arm_controller (default: config/sim.yaml)")
     p.add_argument("--workers", type=int, default=1, help="processes to spread episodes over")
     p.add_argument("--device", default="cpu", help="torch device for the MPC (cpu, cuda)")
     p.add_argument("--json", type=Path, default=None, help="write the summary and episodes here")
@@ -71,7 +74,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = EvalConfig(controller=str(args.controller), object=str(args.object), episodes=args.episodes,
                      seed=args.seed, start=args.start, time_limit=args.time_limit, mu=args.mu,
                      workers=args.workers, device=args.device, model=args.model, lam=args.lam,
-                     members=args.members, weight=args.weight)
+                     members=args.members, weight=args.weight, tracking=args.tracking)
     bar = tqdm(total=args.episodes, desc=f"eval {args.controller}", unit="ep", file=sys.stderr)
     n_ok = 0
 

@@ -22,6 +22,8 @@ def register(sub: Any) -> None:
     p.add_argument("--goals", type=int, default=3, help="how many random goals")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--start", choices=("center", "left"), default="center")
+    p.add_argument("--tracking", choices=("computed_torque", "franka_pid"), default=None,
+                   help="how the simulated arm tracks the trajectory (default: config/sim.yaml)")
     p.add_argument("--plot", type=Path, default=Path("out/sim.png"), help="PNG of the run")
     p.set_defaults(func=run)
 
@@ -44,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(1)
     obj = load_object(args.object)
     ctrl = make_controller(args.controller, obj)
-    sim = Simulator(obj)
+    sim = Simulator(obj, tracking=args.tracking)
     goals = episode_goals(EvalConfig(controller=args.controller, object=args.object, episodes=args.goals,
                                      seed=args.seed, start=args.start))
     print(f"waiter simulation: {obj.name} ({obj.shape} {obj.size} m, {obj.mass} kg, mu {obj.mu}) "

@@ -1,8 +1,10 @@
 """A named sampling-MPC controller for the Panda waiter: MPPI + Panda rollout + costs + safety.
 
-The per-step loop: start the rollouts from the current joint *target* (re-anchored to the
-measured state when tracking drifts), optimise, pass the first acceleration through the safety
-filter, shift the plan. Nothing here knows whether the robot is simulated or real.
+One step: start the rollouts from a knot of the commanded trajectory (q, dq, ddq), optimise, pass
+the first acceleration through the safety filter (the next knot), shift the plan. Which knot, and
+when to re-anchor to the measured state, is the caller's choice
+(:class:`~cvmpc_ros.control.rolling.RollingPlanner`). Nothing here knows whether the robot is
+simulated or real.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from cvmpc_ros.control.braking import BrakingTail
 from cvmpc_ros.control.costs.base import CostTerm
 from cvmpc_ros.control.costs.friction_cone import FrictionConeCost
 from cvmpc_ros.control.costs.goal import GoalCost
@@ -23,6 +26,7 @@ from cvmpc_ros.control.costs.posture import PostureCost
 from cvmpc_ros.control.costs.stop import StopCost
 from cvmpc_ros.control.costs.tray_motion import OrientationCost, TrayVelocityCost
 from cvmpc_ros.control.friction import FrictionConeModel
+from cvmpc_ros.control.rolling import RollingPlanner
 from cvmpc_ros.control.rollout import PandaRollout, RolloutState, dt_schedule
 from cvmpc_ros.control.safety import SafeCommand, SafetyFilter
 from cvmpc_ros.control.spec import ControllerSpec
@@ -30,7 +34,7 @@ from cvmpc_ros.control.workspace import Workspace
 from cvmpc_ros.errors import ConfigError, InputError
 from cvmpc_ros.mpc.optimizer import MPPI
 from cvmpc_ros.objects import ObjectSpec
-from cvmpc_ros.robot.kinematics import TrayKinematics
+from cvmpc_ros.robot.kinematics import TrayKinematics, TrayState
 from cvmpc_ros.robot.model import PandaModel
 
 
@@ -109,6 +113,28 @@ class WaiterController:
     def dt(self) -> float:
         return self.spec.rollout.dt
 
+    def panda_tray_states(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> TrayState:
+        """Tray states of a few (M, nq) joint states by Pinocchio (float64 torch fields (M, ...)):
+        for a handful of states much cheaper than the batched torch recursion."""
+        rows = [self.panda.tray_state(np.ascontiguousarray(q[i]), np.ascontiguousarray(dq[i]),
+                                      np.ascontiguousarray(ddq[i])) for i in range(len(q))]
+        keys = ("p", "R", "v", "w", "a", "alpha")
+        return TrayState(*(torch.from_numpy(np.stack([r[k] for r in rows])) for k in keys))
+
+    def planner(self) -> RollingPlanner:
+        """A rolling-trajectory planner over this controller (spec sections ``rolling``, ``braking``):
+        the braking tail checks the object with the friction-cone model where this controller has
+        one, else with the tray bound ``braking.mu``."""
+        lim = self.panda.config.limits
+        cone = next((c for c in self.rollout.costs if isinstance(c, FrictionConeCost)), None)
+        violation, mu = None, None
+        if cone is not None:
+            model64 = FrictionConeModel(cone.model.obj, cone.model.cfg, dtype=torch.float64)
+            violation, mu = model64.violation, model64.mu
+        tail = BrakingTail(self.spec.braking, self.dt, np.asarray(lim.acceleration), np.asarray(lim.jerk),
+                           self.panda_tray_states, violation, mu)
+        return RollingPlanner(self, self.spec.rolling, tail)
+
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
         """Start from the measured state (arm assumed at rest unless dq is given)."""
         q = np.asarray(q, dtype=np.float64)
@@ -129,27 +155,54 @@ class WaiterController:
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             raise InputError(f"non-finite joint state q={q.tolist()} dq={np.asarray(dq).tolist()}")
 
-    def step(self, q_meas: np.ndarray, dq_meas: np.ndarray) -> StepResult:
-        """One control step from the measured joint state; returns the next (safe) joint target."""
+    def step(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray | None = None) -> StepResult:
+        """One control step from the knot (q, dq, ddq) [rad, rad/s, rad/s^2] (ddq None: zero);
+        returns the next knot, one period later, through the safety filter."""
         t0 = time.perf_counter()
-        q_meas = np.asarray(q_meas, dtype=np.float64)
-        dq_meas = np.asarray(dq_meas, dtype=np.float64)
-        self._check_state(q_meas, dq_meas)
+        q = np.asarray(q, dtype=np.float64)
+        dq = np.asarray(dq, dtype=np.float64)
+        a0 = np.zeros_like(q) if ddq is None else np.asarray(ddq, dtype=np.float64)
+        self._check_state(q, dq)
         if self.goal is None:
             raise InputError("no goal set")
-        if self.q_target is None or self.dq_target is None:
-            self.reset(q_meas, dq_meas)
-        assert self.q_target is not None and self.dq_target is not None
-        if np.max(np.abs(q_meas - self.q_target)) > self.spec.rollout.reanchor_tolerance:
-            self.q_target, self.dq_target = q_meas.copy(), dq_meas.copy()
         state = RolloutState(
-            q=torch.as_tensor(self.q_target, dtype=self.dtype, device=self.device),
-            dq=torch.as_tensor(self.dq_target, dtype=self.dtype, device=self.device),
+            q=torch.as_tensor(q, dtype=self.dtype, device=self.device),
+            dq=torch.as_tensor(dq, dtype=self.dtype, device=self.device),
             goal=torch.as_tensor(self.goal, dtype=self.dtype, device=self.device),
+            ddq=torch.as_tensor(a0, dtype=self.dtype, device=self.device),
         )
         mean, info = self.mppi.optimize(state)
-        ddq = mean[0].detach().to("cpu", torch.float64).numpy()
-        cmd = self.safety(self.q_target, self.dq_target, ddq)
+        request = mean[0].detach().to("cpu", torch.float64).numpy()
+        self.safety.ddq_prev = a0.copy()
+        cmd = self.safety(q, dq, request)
         self.mppi.shift()
         self.q_target, self.dq_target = cmd.q, cmd.dq
         return StepResult(command=cmd, step_ms=(time.perf_counter() - t0) * 1e3, info=dict(info))
+
+    def planned(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, periods: int
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The knots of the next ``periods`` periods after the knot (q, dq, ddq) from the optimizer's
+        current plan (after :meth:`step`, its next actions), through a copy of the safety filter;
+        the chain stops before a knot that would need a position clamp or is not finite.
+
+        Returns (q, dq, ddq), each (n, nq) with n <= periods.
+        """
+        saved = (self.safety.ddq_prev.copy(), self.safety.last)
+        plan = self.mppi.mean[:periods].detach().to("cpu", torch.float64).numpy()
+        out: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        try:
+            self.safety.ddq_prev = np.asarray(ddq, dtype=np.float64).copy()
+            for a in plan:
+                cmd = self.safety(q, dq, a)
+                if cmd.rejected or "position" in cmd.reason or \
+                        not all(np.all(np.isfinite(x)) for x in (cmd.q, cmd.dq, cmd.ddq)):
+                    break
+                out.append((cmd.q, cmd.dq, cmd.ddq))
+                q, dq = cmd.q, cmd.dq
+        finally:
+            self.safety.ddq_prev, self.safety.last = saved
+        nq = len(np.asarray(q))
+        if not out:
+            e = np.zeros((0, nq))
+            return e, e.copy(), e.copy()
+        return tuple(np.stack(x) for x in zip(*out, strict=True))  # type: ignore[return-value]

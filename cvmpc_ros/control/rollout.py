@@ -1,8 +1,17 @@
 """The Panda rollout: joint-acceleration sequences -> joint states -> tray states -> costs.
 
 Implements the optimizer's ``Rollout`` protocol (:mod:`cvmpc_ros.mpc.optimizer`): no Python
-loop over particles or steps; semi-implicit Euler as triangular matrix products:
-    dq_h = dq_0 + sum_{k<=h} ddq_k dt_k,   q_h = q_0 + sum_{k<=h} dq_k dt_k.
+loop over particles or steps. The joint motion is what the robot executes: action ``ddq_h`` is the
+joint acceleration at the *end* of step h, and the acceleration ramps linearly from the previous
+knot's value ``a_{h-1}`` (``a_{-1}`` = the start state's acceleration) over the step of length
+``dt_h`` (constant jerk), integrated exactly as cumulative sums:
+
+    dq_{h+1} = dq_h + dt_h (a_{h-1} + a_h) / 2,
+    q_{h+1}  = q_h + dt_h dq_h + dt_h^2 (2 a_{h-1} + a_h) / 6.
+
+Each knot (q, dq, ddq) is then an exact state of a C2 trajectory, which a joint_trajectory_controller's
+quintic spline between consecutive points reproduces exactly (a quintic matching the ends of a
+cubic is that cubic): the rollout, the commanded points and the executed motion are one trajectory.
 """
 
 from __future__ import annotations
@@ -24,6 +33,7 @@ class RolloutState:
     q: torch.Tensor  #: (nq,) [rad]
     dq: torch.Tensor  #: (nq,) [rad/s]
     goal: torch.Tensor  #: (3,) [m] tray goal position, world
+    ddq: torch.Tensor | None = None  #: (nq,) [rad/s^2] acceleration at the start (None: zero)
 
 
 def dt_schedule(horizon: int, dt: float, n_uniform: int, dt_max: float) -> list[float]:
@@ -60,24 +70,28 @@ class PandaRollout:
         self.t = torch.cumsum(self.dt, 0)
         H = len(dts)
         self.horizon = H
-        # Semi-implicit Euler: dq_h = dq0 + sum_{k <= h} dt_k ddq_k, q_h = q0 + sum_{k <= h} dt_k dq_k.
         self._dt_col = self.dt.unsqueeze(-1)  # (H, 1)
+        self._dt_half = self._dt_col / 2.0
+        self._dt2_6 = self._dt_col ** 2 / 6.0
         self.action_dim = kinematics.nq
         lim = acc_limit.to(dtype=dt, device=dev)
         self.action_bounds = (-lim, lim)
         self.need_jacobian = any(c.needs_jacobian for c in self.costs)
 
     def integrate(
-        self, q0: torch.Tensor, dq0: torch.Tensor, ddq: torch.Tensor
+        self, q0: torch.Tensor, dq0: torch.Tensor, ddq: torch.Tensor, ddq0: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """(q, dq), each (N, H, nq), from (nq,) start and (N, H, nq) accelerations."""
-        dt = self._dt_col  # (H, 1)
-        dq = dq0 + torch.cumsum(ddq * dt, dim=1)
-        q = q0 + torch.cumsum(dq * dt, dim=1)
+        """(q, dq), each (N, H, nq), at the knots 1..H from the (nq,) start (q0, dq0, ddq0) and the
+        (N, H, nq) knot accelerations (linear ramps in between; see the module docstring)."""
+        a0 = torch.zeros_like(dq0) if ddq0 is None else ddq0
+        a_prev = torch.cat([a0.expand(ddq.shape[0], 1, ddq.shape[2]), ddq[:, :-1]], dim=1)
+        dq = dq0 + torch.cumsum(self._dt_half * (a_prev + ddq), dim=1)
+        dq_prev = torch.cat([dq0.expand(ddq.shape[0], 1, ddq.shape[2]), dq[:, :-1]], dim=1)
+        q = q0 + torch.cumsum(self._dt_col * dq_prev + self._dt2_6 * (2.0 * a_prev + ddq), dim=1)
         return q, dq
 
     def trajectory(self, state: RolloutState, actions: torch.Tensor) -> RolloutTrajectory:
-        q, dq = self.integrate(state.q, state.dq, actions)
+        q, dq = self.integrate(state.q, state.dq, actions, state.ddq)
         jac = None
         if self.need_jacobian:
             tray, jac = self.kin.forward_with_jacobian(q, dq, actions)

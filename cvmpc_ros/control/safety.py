@@ -1,11 +1,18 @@
 """The safety filter every command passes through, whatever controller produced it.
 
-Given the current joint target (q, dq, ddq_prev) and a requested acceleration, it returns the
-next target (q', dq', ddq') that respects, in this order: finiteness (a non-finite request is
-replaced by a braking command and reported), the jerk limit between consecutive commands, the
-acceleration limit, the velocity limit, the velocity from which the arm can still stop before a
-position limit, and the position limits themselves. Integration is semi-implicit Euler, the
-same as the MPC rollout: dq' = dq + ddq' dt, q' = q + dq' dt.
+A command is the next *knot* of the joint trajectory: from the current knot (q, dq, ddq_prev) the
+acceleration ramps linearly to the requested ``ddq`` over one period dt (constant jerk), so
+
+    dq' = dq + dt (ddq_prev + ddq) / 2,    q' = q + dt dq + dt^2 (2 ddq_prev + ddq) / 6
+
+(the integration of :mod:`cvmpc_ros.control.rollout`; a joint_trajectory_controller's quintic
+between the two knots is exactly this motion). Each limit is an interval for ddq, applied in
+this order: finiteness (a non-finite request is replaced by braking and reported), the jerk
+limit between knots, the acceleration limit, the velocity limit and the velocity from which the
+arm can still stop before a position limit, and the position limits themselves. Jerk and
+acceleration always hold; where the velocity or position interval cannot be met within them, the
+command comes as close as they allow and says so in ``reason`` ("velocity" / "position": the
+controller loop halts on "position").
 """
 
 from __future__ import annotations
@@ -58,13 +65,14 @@ class SafetyFilter:
 
     def brake(self, dq: np.ndarray) -> np.ndarray:
         """(nq,) [rad/s^2] the acceleration that brings dq to zero as fast as the limits allow."""
-        return np.clip(-dq / self.cfg.dt, -self.a_max, self.a_max)
+        return np.clip(-2.0 * dq / self.cfg.dt - self.ddq_prev, -self.a_max, self.a_max)
 
     def __call__(self, q: np.ndarray, dq: np.ndarray, ddq_request: np.ndarray) -> SafeCommand:
         dt = self.cfg.dt
         q = np.asarray(q, dtype=np.float64)
         dq = np.asarray(dq, dtype=np.float64)
         req = np.asarray(ddq_request, dtype=np.float64)
+        a0 = self.ddq_prev
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             return self._hold("non-finite state")
         reasons: list[str] = []
@@ -72,36 +80,36 @@ class SafetyFilter:
         if rejected:
             req = self.brake(dq)
             reasons.append("non-finite request replaced by braking")
-        # Jerk, then acceleration.
-        lo_j = self.ddq_prev - self.j_max * dt
-        hi_j = self.ddq_prev + self.j_max * dt
-        ddq = np.clip(req, lo_j, hi_j)
-        if not np.array_equal(ddq, req):
+        # The hard interval: jerk, then acceleration (|a0| <= a_max, so it is never empty).
+        lo_j, hi_j = a0 - self.j_max * dt, a0 + self.j_max * dt
+        lo, hi = np.maximum(lo_j, -self.a_max), np.minimum(hi_j, self.a_max)
+        ddq = np.clip(req, lo, hi)
+        if np.any((req < lo_j) | (req > hi_j)):
             reasons.append("jerk")
-        a = np.clip(ddq, -self.a_max, self.a_max)
-        if not np.array_equal(a, ddq):
+        if np.any((req < -self.a_max) | (req > self.a_max)):
             reasons.append("acceleration")
-        ddq = a
-        dq_new = dq + ddq * dt
         # Velocity, and the velocity from which the arm can still stop before a position limit
         # braking at half the acceleration limit (the other half keeps the bound trackable).
         room_hi = np.maximum(self.hi - q, 0.0)
         room_lo = np.maximum(q - self.lo, 0.0)
         v_hi = np.minimum(self.v_max, np.sqrt(self.a_max * room_hi))
         v_lo = np.minimum(self.v_max, np.sqrt(self.a_max * room_lo))
-        dq_c = np.clip(dq_new, -v_lo, v_hi)
-        if not np.array_equal(dq_c, dq_new):
+        a_vlo, a_vhi = 2.0 * (-v_lo - dq) / dt - a0, 2.0 * (v_hi - dq) / dt - a0
+        a = np.clip(np.clip(ddq, a_vlo, a_vhi), lo, hi)
+        if not np.array_equal(a, ddq):
             reasons.append("velocity")
-            # Never brake harder than the acceleration limit to get there.
-            dq_c = dq + np.clip((dq_c - dq) / dt, -self.a_max, self.a_max) * dt
-        q_new = q + dq_c * dt
-        q_c = np.clip(q_new, self.lo, self.hi)
-        if not np.array_equal(q_c, q_new):
+        ddq = a
+        dq_new = dq + 0.5 * dt * (a0 + ddq)
+        q_new = q + dt * dq + dt * dt * (2.0 * a0 + ddq) / 6.0
+        if np.any(q_new > self.hi) or np.any(q_new < self.lo):
+            a_plo = (self.lo - q - dt * dq) * 6.0 / (dt * dt) - 2.0 * a0
+            a_phi = (self.hi - q - dt * dq) * 6.0 / (dt * dt) - 2.0 * a0
+            ddq = np.clip(np.clip(ddq, a_plo, a_phi), lo, hi)
+            dq_new = dq + 0.5 * dt * (a0 + ddq)
+            q_new = q + dt * dq + dt * dt * (2.0 * a0 + ddq) / 6.0
             reasons.append("position")
-            dq_c = (q_c - q) / dt
-        ddq = (dq_c - dq) / dt
         self.ddq_prev = ddq
-        self.last = SafeCommand(q=q_c, dq=dq_c, ddq=ddq, clamped=bool(reasons), rejected=rejected,
+        self.last = SafeCommand(q=q_new, dq=dq_new, ddq=ddq, clamped=bool(reasons), rejected=rejected,
                                 reason=", ".join(reasons))
         return self.last
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cvmpc_ros.control.braking import BrakingConfig
 from cvmpc_ros.control.costs.friction_cone import FrictionConeCostConfig
 from cvmpc_ros.control.costs.goal import GoalCostConfig
 from cvmpc_ros.control.costs.joint_limits import JointLimitCostConfig
@@ -22,6 +23,7 @@ from cvmpc_ros.control.costs.stop import StopCostConfig
 from cvmpc_ros.control.costs.tray_motion import OrientationCostConfig, TrayVelocityCostConfig
 from cvmpc_ros.control.costs.value_ensemble import ValueEnsembleCostConfig
 from cvmpc_ros.control.friction import FrictionModelConfig
+from cvmpc_ros.control.rolling import RollingConfig
 from cvmpc_ros.control.safety import SafetyConfig
 from cvmpc_ros.errors import ConfigError
 from cvmpc_ros.mpc.optimizer import MPPIConfig
@@ -63,12 +65,14 @@ class ControllerSpec:
     friction_model: FrictionModelConfig
     nominal: NominalObject
     value_ensemble: ValueEnsembleCostConfig | None = None  #: CV-MPC's conservative return
+    rolling: RollingConfig = dataclasses.field(default_factory=RollingConfig)  #: committed / planned knots
+    braking: BrakingConfig = dataclasses.field(default_factory=BrakingConfig)  #: every message's stop
     source: Path | None = None
 
 
 KNOWN = {"description", "mppi", "rollout", "safety", "goal", "joint_limits", "stop", "manipulability",
          "posture", "tray_velocity", "orientation", "friction_cone", "friction_model", "nominal",
-         "value_ensemble"}
+         "value_ensemble", "rolling", "braking"}
 
 
 def controller_names() -> list[str]:
@@ -133,6 +137,8 @@ def load_controller_spec(name_or_path: str | Path, *, mu: float | None = None, m
                                               "friction_model."),
         nominal=nominal,
         value_ensemble=opt(ValueEnsembleCostConfig, "value_ensemble"),
+        rolling=dataclass_from_mapping(RollingConfig, data.get("rolling"), path, "rolling."),
+        braking=dataclass_from_mapping(BrakingConfig, data.get("braking"), path, "braking."),
         source=path,
     )
     ve = spec.value_ensemble
@@ -154,6 +160,22 @@ def load_controller_spec(name_or_path: str | Path, *, mu: float | None = None, m
     elif model or lam is not None or members is not None or weight is not None:
         raise ConfigError(f"controller '{path.stem}' has no value ensemble: model/lambda/K/weight do not apply",
                           path=path, field="value_ensemble")
+    ro, br = spec.rolling, spec.braking
+    if ro.commit_periods < 2:
+        raise ConfigError(f"must be >= 2 (the running segment's two ends), got {ro.commit_periods}", path=path,
+                          field="rolling.commit_periods")
+    if not 0 <= ro.plan_periods < mppi.horizon:
+        raise ConfigError(f"must be in [0, horizon {mppi.horizon}), got {ro.plan_periods}", path=path,
+                          field="rolling.plan_periods")
+    for name in ("acceleration_fraction", "jerk_fraction"):
+        v = getattr(br, name)
+        if not 0.0 < v <= 1.0:
+            raise ConfigError(f"must be in (0, 1], got {v}", path=path, field=f"braking.{name}")
+    if not 0.0 < br.mu <= 2.0:
+        raise ConfigError(f"must be in (0, 2], got {br.mu}", path=path, field="braking.mu")
+    if not spec.rollout.dt <= br.max_duration <= 10.0:
+        raise ConfigError(f"must be in [rollout.dt, 10] s, got {br.max_duration}", path=path,
+                          field="braking.max_duration")
     if spec.rollout.n_uniform > mppi.horizon:
         raise ConfigError(f"exceeds the horizon {mppi.horizon}", path=path, field="rollout.n_uniform")
     return spec

@@ -31,6 +31,7 @@ class CollectConfig:
     time_limit: float = 8.0  #: [s]
     workers: int = 1
     prefix: str = "episode"
+    tracking: str | None = None  #: the simulated arm's joint tracking (None: config/sim.yaml's)
 
 
 @dataclass(frozen=True)
@@ -56,7 +57,7 @@ def _init(cfg: CollectConfig) -> None:
     torch.set_num_threads(1)
     _W["cfg"] = cfg
     _W["obj"] = load_object(cfg.object)
-    _W["sim"] = Simulator(_W["obj"])  # type: ignore[arg-type]
+    _W["sim"] = Simulator(_W["obj"], tracking=cfg.tracking)  # type: ignore[arg-type]
     _W["ctrl"] = {}
 
 
@@ -92,14 +93,20 @@ def _episode(job: tuple[int, list[float], float]) -> CollectedEpisode:
         def on_step(r: StepRecord) -> None:
             nonlocal n
             n += 1
-            c, res, st = r.command, r.result, r.tray_cmd
-            t_cmd = base + round((res.time - dt) * 1e9)  # the command is sent at the period's start
+            res, tk = r.result, r.tick
+            t_cmd = base + round((res.time - dt) * 1e9)  # the message is sent at the period's start
             t = base + round(res.time * 1e9)
-            put("/joint_command", M.joint_command(t_cmd, names, c.q, c.dq, c.ddq, dt), t_cmd)
-            R = st.R.numpy()
-            put("/tray/pose", M.pose_stamped(t_cmd, "world", st.p.numpy(), rotation_to_quat_wxyz(R)), t_cmd)
-            put("/tray/twist", M.twist_stamped(t_cmd, "world", st.v.numpy(), st.w.numpy()), t_cmd)
-            put("/tray/accel", M.accel_stamped(t_cmd, "world", st.a.numpy(), st.alpha.numpy()), t_cmd)
+            if tk is not None:
+                tr = tk.trajectory
+                # stamps relative to the robot clock of the message (its period's start is t_cmd)
+                stamp = t_cmd + round((tr.stamp - r.time) * 1e9)
+                put("/joint_command", M.joint_command(stamp, names, tr.times, tr.positions, tr.velocities,
+                                                      tr.accelerations), t_cmd)
+                # the commanded tray state: the message's newest knot, stamped with its own time
+                t_knot = t_cmd + round((tk.t_knot - r.time) * 1e9)
+                put("/tray/pose", M.pose_stamped(t_knot, "world", tk.p, rotation_to_quat_wxyz(tk.R)), t_cmd)
+                put("/tray/twist", M.twist_stamped(t_knot, "world", tk.v, tk.w), t_cmd)
+                put("/tray/accel", M.accel_stamped(t_knot, "world", tk.a, tk.alpha), t_cmd)
             put("/joint_states", M.joint_state(t, names, res.q, res.dq, res.tau), t)
             put("/sim/tray_pose", M.pose_stamped(t, "world", res.tray_pos, res.tray_quat), t)
             put("/sim/object_pose", M.pose_stamped(t, "tray", res.object_pos, res.object_quat), t)

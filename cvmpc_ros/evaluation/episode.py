@@ -1,4 +1,5 @@
-"""One episode: a controller drives the lockstep simulator to a goal; ground truth judges it."""
+"""One episode: a controller drives the lockstep simulator to a goal through the robot's command
+path (rolling trajectories into an emulated joint_trajectory_controller); ground truth judges it."""
 
 from __future__ import annotations
 
@@ -10,35 +11,69 @@ import numpy as np
 import torch
 
 from cvmpc_ros.control.controller import WaiterController
+from cvmpc_ros.control.loop import ControlLoop, LoopConfig, Tick
+from cvmpc_ros.errors import InputError
 from cvmpc_ros.evaluation.metrics import GOAL_TOLERANCE, REST_TOLERANCE, SLIP_LIMIT, EpisodeResult
 from cvmpc_ros.objects import ObjectSpec
-from cvmpc_ros.robot.kinematics import TrayKinematics, TrayState, tilt_angle
+from cvmpc_ros.robot.kinematics import TrayKinematics, tilt_angle
 
 if TYPE_CHECKING:  # the simulator needs MuJoCo; the controller side never imports it
     from sim_bridge.simulator import Simulator
 
 
+#: [s] the robot clock at a reset of the simulator (its time 0): a JTC reads a zero stamp as "now",
+#: and the first messages are stamped a period and a half before their tick
+CLOCK_START = 1.0
+
+
 @dataclass(frozen=True)
 class StepRecord:
-    """What one control step did (for recorders): the command sent and the state it led to."""
+    """What one control period did (for recorders): the message sent and the state it led to."""
 
     index: int
-    command: Any  #: SafeCommand (q, dq, ddq) sent during the step
-    tray_cmd: TrayState  #: tray state of the commanded (q, dq, ddq), world frame
-    result: Any  #: the simulator's StepResult after the step (time, q, dq, slip, poses, ...)
+    tick: Tick | None  #: the period's message and its newest knot's tray state (None: nothing sent)
+    result: Any  #: the simulator's StepResult at the period's end (time, q, dq, slip, poses, ...)
+    time: float  #: [s] robot time of the period's start (= the message's send time)
+
+
+class _Clocked:
+    """A trajectory executor read on the robot clock (simulation time + CLOCK_START)."""
+
+    def __init__(self, executor: Any):
+        self.executor = executor
+
+    def update(self, t: float, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.executor.update(t + CLOCK_START, q, dq)  # type: ignore[no-any-return]
 
 
 def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, goal: np.ndarray,
                 *, start: str = "center", seed: int = 0, time_limit: float = 8.0,
                 settle_steps: int = 5, keep_trace: bool = False,
                 on_step: Callable[[StepRecord], None] | None = None) -> EpisodeResult:
-    """Run until the goal is reached (at rest, for ``settle_steps`` control steps), the object
-    slips > 2 cm / tips / falls, or ``time_limit`` [s] passes. ``on_step`` sees every step."""
+    """Run until the goal is reached (at rest, for ``settle_steps`` control periods), the object
+    slips > 2 cm / tips / falls, or ``time_limit`` [s] passes. ``on_step`` sees every period.
+
+    The command path is the robot's: the controller's :class:`~cvmpc_ros.control.loop.ControlLoop`
+    sends one rolling trajectory per period (lockstep: at the period's start) to the emulated
+    joint_trajectory_controller, which the simulator follows at 1 kHz — the ROS nodes run the same
+    objects."""
+    from sim_bridge.jtc import JtcConfig, TrajectoryExecutor
+
     kin = TrayKinematics(controller.panda, dtype=torch.float64)
     res = sim.reset(object=obj, start=start, seed=seed)
     controller.reset(res.q)
     controller.mppi.reset(seed=seed)
-    controller.set_goal(goal)
+    planner = controller.planner()
+    loop = ControlLoop(controller, planner, LoopConfig(sync=True, goal_tolerance=GOAL_TOLERANCE,
+                                                       rest_tolerance=REST_TOLERANCE))
+    loop.goal_seed = seed
+    executor = TrajectoryExecutor(JtcConfig(joint_names=tuple(controller.panda.config.joint_names),
+                                            update_period=sim.physics.timestep))
+    executor.reset(res.q, res.time + CLOCK_START)
+    why = loop.on_goal(np.asarray(goal, dtype=np.float64), loop.cfg.world_frame)
+    if why:
+        raise InputError(f"goal {np.asarray(goal).tolist()}: {why}")
+    clocked = _Clocked(executor)
     dt = controller.dt
     n_steps = round(time_limit / dt)
     alpha_max = v_max = w_max = slip_max = 0.0
@@ -48,13 +83,17 @@ def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, g
     step_ms: list[float] = []
     trace: dict[str, list[float]] = {"t": [], "tilt_deg": [], "speed": [], "slip_mm": [], "dist": []}
     for k in range(n_steps):
-        out = controller.step(res.q, res.dq)
-        step_ms.append(out.step_ms)
-        c = out.command
-        res = sim.step((c.q, c.dq, c.ddq))
+        t = res.time + CLOCK_START
+        loop.on_joint_state(res.q, res.dq, t, t)
+        tk = loop.tick(t, t)
+        if tk is not None:
+            executor.receive(tk.trajectory, now=t)
+            loop.published(t)
+            if tk.stepped:
+                step_ms.append(tk.step_ms)
+        res = sim.follow(clocked, sim.substeps)
         if on_step is not None:
-            tray_cmd = kin(torch.from_numpy(c.q), torch.from_numpy(c.dq), torch.from_numpy(c.ddq))
-            on_step(StepRecord(index=k, command=c, tray_cmd=tray_cmd, result=res))
+            on_step(StepRecord(index=k, tick=tk, result=res, time=t))
         st = kin(torch.from_numpy(res.q), torch.from_numpy(res.dq), torch.from_numpy(res.ddq_cmd))
         v = float(torch.linalg.vector_norm(st.v))
         w = float(torch.linalg.vector_norm(st.w))

@@ -27,6 +27,7 @@ class EvalConfig:
     lam: float | None = None  #: CV-MPC controllers: pessimism lambda override
     members: int | None = None  #: CV-MPC controllers: K override
     weight: float | None = None  #: CV-MPC controllers: value-term weight override
+    tracking: str | None = None  #: the simulated arm's joint tracking (None: config/sim.yaml's)
 
 
 def episode_goals(cfg: EvalConfig) -> list[np.ndarray]:
@@ -60,7 +61,7 @@ def _init_worker(cfg: EvalConfig, threads: int) -> None:
     _WORKER["obj"] = obj
     _WORKER["ctrl"] = make_controller(cfg.controller, obj, mu=cfg.mu, model=cfg.model, lam=cfg.lam,
                                       members=cfg.members, weight=cfg.weight, device=cfg.device)
-    _WORKER["sim"] = Simulator(obj)
+    _WORKER["sim"] = Simulator(obj, tracking=cfg.tracking)
     _WORKER["cfg"] = cfg
 
 
@@ -73,6 +74,15 @@ def _run_one(args: tuple[int, list[float]]) -> tuple[int, EpisodeResult]:
                       start=cfg.start, seed=cfg.seed * 100_003 + i, time_limit=cfg.time_limit,
                       keep_trace=i < cfg.trace_episodes)
     return i, res
+
+
+def tracking_mode(cfg: EvalConfig) -> str:
+    """The tracking mode the episodes ran with."""
+    if cfg.tracking is not None:
+        return cfg.tracking
+    from sim_bridge.tracking import load_tracking_config
+
+    return load_tracking_config().mode
 
 
 def iter_episodes(cfg: EvalConfig) -> Iterator[tuple[int, EpisodeResult]]:
@@ -100,7 +110,7 @@ def evaluate(cfg: EvalConfig, progress: Callable[[int, EpisodeResult], None] | N
     summary: dict[str, object] = {
         "controller": cfg.controller, "object": cfg.object, "seed": cfg.seed, "start": cfg.start,
         "mu_nominal": cfg.mu, "time_limit_s": cfg.time_limit, "model": cfg.model, "lam": cfg.lam,
-        "members": cfg.members, "weight": cfg.weight,
+        "members": cfg.members, "weight": cfg.weight, "tracking": tracking_mode(cfg),
     }
     summary.update(summarize(episodes))
     summary["episodes"] = [e.to_json() for e in episodes]

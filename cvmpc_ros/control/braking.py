@@ -1,0 +1,150 @@
+"""The braking tail of every rolling trajectory: from a planned knot to rest, gently enough for the object.
+
+Each trajectory the controller sends ends with this tail, so a robot that hears nothing more (a
+dead controller, a lost network) stops along a planned, object-safe motion instead of holding
+the last point (a hard stop). From the knot (q0, v0, a0) the joint velocity follows, over a
+common duration T for all joints, the cubic Hermite curve
+
+    v(s) = v0 h00(s) + a0 T h10(s),     s = t / T in [0, 1],
+    h00 = 2 s^3 - 3 s^2 + 1,  h10 = s^3 - 2 s^2 + s,
+
+which starts with the knot's velocity and acceleration and ends at rest with zero acceleration;
+the joint positions are its exact integral (a quartic in t), so the knots sampled on the control
+grid are exact states that a joint_trajectory_controller's quintic spline reproduces exactly.
+
+T is the shortest of a fixed ladder of durations (whole control periods) for which every sampled
+state keeps:
+
+* the joint acceleration and jerk within ``acceleration_fraction`` / ``jerk_fraction`` of the limits;
+* the object on the tray: where the controller has a friction-cone model (the demonstrator), its
+  contact forces stay inside the cone (violation 0); otherwise the tray's gravito-inertial
+  acceleration at its centre stays within a friction cone of ``mu`` (a conservative bound for
+  objects that are not modelled: 0.2 by default, below the cube's 0.3) and the tray's normal
+  load stays positive.
+
+If no duration passes, the longest is used (and :attr:`BrakingTail.last_feasible` says so).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from cvmpc_ros.control.friction import GRAVITY
+from cvmpc_ros.robot.kinematics import TrayState
+
+
+@dataclass(frozen=True)
+class BrakingConfig:
+    """Section ``braking`` of a controller file."""
+
+    acceleration_fraction: float = 0.5  #: [-] of the joint acceleration limits
+    jerk_fraction: float = 0.5  #: [-] of the joint jerk limits
+    mu: float = 0.2  #: [-] friction bound of the tray check where the controller has no object model
+    max_duration: float = 2.0  #: [s] the longest stop tried
+
+
+#: [periods] the durations tried (cut at ``max_duration``)
+LADDER = (1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 18, 22, 26, 30, 36, 42, 50, 60, 70, 85, 100)
+
+
+def hermite_stop(q0: np.ndarray, v0: np.ndarray, a0: np.ndarray, duration: float, s: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(q, dq, ddq, jerk), each (len(s), nq), of the stop of the module docstring at fractions s."""
+    T = duration
+    s = np.asarray(s, dtype=np.float64)[:, None]
+    s2, s3, s4 = s * s, s ** 3, s ** 4
+    v = v0 * (2 * s3 - 3 * s2 + 1) + a0 * T * (s3 - 2 * s2 + s)
+    a = v0 / T * (6 * s2 - 6 * s) + a0 * (3 * s2 - 4 * s + 1)
+    j = v0 / T ** 2 * (12 * s - 6) + a0 / T * (6 * s - 4)
+    q = q0 + T * (v0 * (s4 / 2 - s3 + s) + a0 * T * (s4 / 4 - 2 * s3 / 3 + s2 / 2))
+    return q, v, a, j
+
+
+class BrakingTail:
+    """Stops from a knot on the control grid (see the module docstring).
+
+    Args:
+        cfg: the section ``braking``.
+        period: [s] the control grid.
+        a_max, j_max: (nq,) [rad/s^2, rad/s^3] the joint limits (before the fractions).
+        tray_states: (q, dq, ddq), each (M, nq) -> the tray states (fields (M, ...), float64 torch).
+        object_violation: tray states -> (M,) cone violation of the controller's object model,
+            or None (the point-mass bound of ``cfg.mu``).
+        mu_model: the model's friction coefficient (with ``object_violation``).
+    """
+
+    def __init__(self, cfg: BrakingConfig, period: float, a_max: np.ndarray, j_max: np.ndarray,
+                 tray_states: Callable[[np.ndarray, np.ndarray, np.ndarray], TrayState],
+                 object_violation: Callable[[TrayState], torch.Tensor] | None, mu_model: float | None = None):
+        self.cfg = cfg
+        self.period = float(period)
+        self.a_lim = np.asarray(a_max, dtype=np.float64) * cfg.acceleration_fraction
+        self.j_lim = np.asarray(j_max, dtype=np.float64) * cfg.jerk_fraction
+        self.tray_states = tray_states
+        self.violation = object_violation
+        n_max = max(1, round(cfg.max_duration / self.period))
+        self.ladder = [n for n in LADDER if n <= n_max] or [n_max]
+        self.last_feasible = True  #: whether the last tail met every bound
+        #: [-] the friction a stop may use, for the first guess of its duration
+        self.mu_bound = float(cfg.mu if mu_model is None else mu_model)
+        self._g = np.array([0.0, 0.0, -GRAVITY])
+
+    def __call__(self, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The knots after (q0, v0, a0), one per period, the last at rest: (q, dq, ddq), each (n, nq).
+
+        Empty (0, nq) arrays when the knot is already at rest with zero acceleration.
+        """
+        q0, v0, a0 = (np.asarray(x, dtype=np.float64) for x in (q0, v0, a0))
+        nq = q0.shape[0]
+        if not np.any(v0) and not np.any(a0):
+            e = np.zeros((0, nq))
+            return e, e.copy(), e.copy()
+        T = self.period
+        # joint limits, all candidates at once: the acceleration is quadratic in s (checked on a
+        # fine grid), the jerk linear (checked at the ends)
+        dur = np.asarray(self.ladder, dtype=np.float64)[:, None, None] * T  # (C, 1, 1)
+        fine = np.linspace(0.0, 1.0, 41)[None, :, None]
+        acc = v0 / dur * (6 * fine ** 2 - 6 * fine) + a0 * (3 * fine ** 2 - 4 * fine + 1)
+        ends = np.array([0.0, 1.0])[None, :, None]
+        jerk = v0 / dur ** 2 * (12 * ends - 6) + a0 / dur * (6 * ends - 4)
+        ok = np.all(np.abs(acc) <= self.a_lim + 1e-9, axis=(1, 2)) & np.all(np.abs(jerk) <= self.j_lim + 1e-9,
+                                                                           axis=(1, 2))
+        cands = [n for n, good in zip(self.ladder, ok, strict=True) if good] or [self.ladder[-1]]
+        # the object, at the knots and mid-knots (2n tray states per check): start near the duration
+        # a point mass needs (peak deceleration 1.5 |v| / T of the tray speed at the start, at the
+        # friction bound), then the shortest safe one with growing strides
+        start = self.tray_states(q0[None], v0[None], a0[None])
+        speed = float(torch.linalg.vector_norm(start.v[0]))
+        t_est = 1.5 * speed / (self.mu_bound * GRAVITY)
+        i = max(0, next((m for m, n in enumerate(cands) if n * T >= 0.7 * t_est), len(cands) - 1) - 1)
+        chosen, feasible = cands[-1], False
+        stride = 1
+        while i < len(cands):
+            n = cands[i]
+            q, v, a, _ = hermite_stop(q0, v0, a0, n * T, np.arange(1, 2 * n + 1) / (2 * n))
+            if not np.any(self._unsafe(self.tray_states(q, v, a)).cpu().numpy()):
+                chosen, feasible = n, True
+                break
+            i = len(cands) - 1 if i < len(cands) - 1 and i + stride >= len(cands) else i + stride
+            stride *= 2
+        self.last_feasible = feasible and any(ok)
+        q, v, a, _ = hermite_stop(q0, v0, a0, chosen * T, np.arange(1, chosen + 1) / chosen)
+        v[-1] = 0.0  # exactly at rest (a JTC rejects a last point with |v| > float32 epsilon)
+        a[-1] = 0.0
+        return q, v, a
+
+    def _unsafe(self, tray: TrayState) -> torch.Tensor:
+        """(M,) bool: the object would slip, tip or lift at these tray states."""
+        if self.violation is not None:
+            return self.violation(tray) > 1e-9
+        g = torch.as_tensor(self._g, dtype=tray.a.dtype, device=tray.a.device)
+        f = tray.a - g  # (M, 3) specific force the tray must apply, world
+        n = tray.R[..., :, 2]  # tray normal
+        fn = (f * n).sum(-1)
+        ft = torch.sqrt(torch.clamp((f * f).sum(-1) - fn * fn, min=0.0))
+        return (fn <= 0.0) | (ft > self.cfg.mu * fn)
