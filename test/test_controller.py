@@ -13,19 +13,28 @@ from cvmpc_ros.control.spec import controller_names, load_controller_spec
 from cvmpc_ros.errors import ConfigError, InputError, NotFoundError
 
 
-def test_rollout_is_semi_implicit_euler(panda) -> None:  # type: ignore[no-untyped-def]
+def test_rollout_integrates_linear_acceleration_ramps_exactly(panda) -> None:  # type: ignore[no-untyped-def]
+    """Knot h+1 is the exact state after a constant-jerk ramp from a_{h-1} to a_h over dt_h: checked
+    against a fine numerical integration of that piecewise-linear acceleration."""
     ctrl = make_controller("mpc-friction", "cube", panda=panda, dtype=torch.float64)
     r = ctrl.rollout
     q0 = torch.tensor(panda.config.home_q("center"))
     dq0 = torch.linspace(-0.2, 0.2, 7, dtype=torch.float64)
+    a0 = torch.linspace(0.5, -0.5, 7, dtype=torch.float64)
     acts = torch.randn(3, r.horizon, 7, dtype=torch.float64)
-    q, dq = r.integrate(q0, dq0, acts)
-    qe, dqe = q0.clone(), dq0.clone()
+    q, dq = r.integrate(q0, dq0, acts, a0)
+    qe, dqe, a_prev = q0.expand(3, 7).clone(), dq0.expand(3, 7).clone(), a0.expand(3, 7).clone()
+    n = 2000
     for h in range(r.horizon):
-        dqe = dqe + acts[:, h] * r.dt[h]
-        qe = qe + dqe * r.dt[h]
-        assert torch.allclose(q[:, h], qe) and torch.allclose(dq[:, h], dqe)
-    st = RolloutState(q=q0, dq=dq0, goal=torch.tensor([0.5, 0.2, 0.5], dtype=torch.float64))
+        dt = float(r.dt[h]) / n
+        for i in range(n):  # midpoint rule on the ramp: exact for the velocity, O(dt^2) for the position
+            s = (i + 0.5) / n
+            a = a_prev + (acts[:, h] - a_prev) * s
+            qe = qe + dt * dqe + 0.5 * dt * dt * a
+            dqe = dqe + dt * a
+        a_prev = acts[:, h]
+        assert torch.allclose(dq[:, h], dqe, atol=1e-12) and torch.allclose(q[:, h], qe, atol=1e-9), h
+    st = RolloutState(q=q0, dq=dq0, goal=torch.tensor([0.5, 0.2, 0.5], dtype=torch.float64), ddq=a0)
     terms = r.cost_terms(st, acts)
     assert set(terms) >= {"goal", "joint_limits", "stop", "friction_cone"}
     assert all(v.shape == (3, r.horizon) and bool(torch.isfinite(v).all()) for v in terms.values())

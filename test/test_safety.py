@@ -28,7 +28,9 @@ def test_limits_hold_on_random_requests(panda, filt, rng) -> None:  # type: igno
         worst["vel"] = max(worst["vel"], float(np.max(np.abs(c.dq) - filt.v_max)))
         worst["jerk"] = max(worst["jerk"], float(np.max(np.abs(c.ddq - prev) - filt.j_max * cfg.dt)))
         worst["pos"] = max(worst["pos"], float(np.max(np.maximum(c.q - filt.hi, filt.lo - c.q))))
-        assert np.allclose(c.dq, dq + c.ddq * cfg.dt) and np.allclose(c.q, q + c.dq * cfg.dt)
+        # the next knot of a constant-jerk ramp from the previous acceleration
+        assert np.allclose(c.dq, dq + 0.5 * cfg.dt * (prev + c.ddq))
+        assert np.allclose(c.q, q + cfg.dt * dq + cfg.dt ** 2 * (2.0 * prev + c.ddq) / 6.0)
         q, dq, prev = c.q, c.dq, c.ddq
     assert all(v <= 1e-9 for v in worst.values()), f"limit exceeded by {worst}"
 

@@ -25,6 +25,10 @@ from cvmpc_ros.errors import InputError
 from cvmpc_ros.robot.config import JointLimits
 
 
+#: [1/s] near a position limit the velocity is at most this times the room left
+APPROACH_GAIN = 5.0
+
+
 @dataclass(frozen=True)
 class SafetyConfig:
     dt: float = 0.02  #: [s] control period
@@ -88,25 +92,28 @@ class SafetyFilter:
             reasons.append("jerk")
         if np.any((req < -self.a_max) | (req > self.a_max)):
             reasons.append("acceleration")
-        # Velocity, and the velocity from which the arm can still stop before a position limit
-        # braking at half the acceleration limit (the other half keeps the bound trackable).
-        room_hi = np.maximum(self.hi - q, 0.0)
-        room_lo = np.maximum(q - self.lo, 0.0)
-        v_hi = np.minimum(self.v_max, np.sqrt(self.a_max * room_hi))
-        v_lo = np.minimum(self.v_max, np.sqrt(self.a_max * room_lo))
-        a_vlo, a_vhi = 2.0 * (-v_lo - dq) / dt - a0, 2.0 * (v_hi - dq) / dt - a0
-        a = np.clip(np.clip(ddq, a_vlo, a_vhi), lo, hi)
+        # Velocity: |dq'| <= v_max, and the velocity from which the arm can still stop before a
+        # position limit braking at half the acceleration limit (the other half keeps the bound
+        # trackable) — measured from the next knot, as a knot's acceleration acts through a ramp —
+        # and, within the last stretch, a velocity proportional to the room left (a smooth, stable
+        # approach that ends at rest on the margin instead of chattering at it).
+        q1 = q + dt * dq + dt * dt * a0 / 3.0
+        room_hi = np.maximum(self.hi - q1, 0.0)
+        room_lo = np.maximum(q1 - self.lo, 0.0)
+        v_hi = np.minimum(np.minimum(self.v_max, np.sqrt(self.a_max * room_hi)), APPROACH_GAIN * room_hi)
+        v_lo = np.minimum(np.minimum(self.v_max, np.sqrt(self.a_max * room_lo)), APPROACH_GAIN * room_lo)
+        # the exact bound of the ramp, 2 (v - dq) / dt - a0, alone lets the knot accelerations swing
+        # +-a_max from knot to knot at the bound (a 2-cycle the velocity does not see); the step
+        # bound (v - dq) / dt with it damps that: the acceleration settles to zero at the bound
+        a_dn = np.maximum(2.0 * (-v_lo - dq) / dt - a0, (-v_lo - dq) / dt)
+        a_up = np.minimum(2.0 * (v_hi - dq) / dt - a0, (v_hi - dq) / dt)
+        a = np.clip(np.minimum(np.maximum(ddq, a_dn), a_up), lo, hi)
         if not np.array_equal(a, ddq):
             reasons.append("velocity")
         ddq = a
         dq_new = dq + 0.5 * dt * (a0 + ddq)
         q_new = q + dt * dq + dt * dt * (2.0 * a0 + ddq) / 6.0
         if np.any(q_new > self.hi) or np.any(q_new < self.lo):
-            a_plo = (self.lo - q - dt * dq) * 6.0 / (dt * dt) - 2.0 * a0
-            a_phi = (self.hi - q - dt * dq) * 6.0 / (dt * dt) - 2.0 * a0
-            ddq = np.clip(np.clip(ddq, a_plo, a_phi), lo, hi)
-            dq_new = dq + 0.5 * dt * (a0 + ddq)
-            q_new = q + dt * dq + dt * dt * (2.0 * a0 + ddq) / 6.0
             reasons.append("position")
         self.ddq_prev = ddq
         self.last = SafeCommand(q=q_new, dq=dq_new, ddq=ddq, clamped=bool(reasons), rejected=rejected,
