@@ -36,6 +36,12 @@ from sim_bridge.joint_controller import JointControllerConfig, load_joint_contro
 from sim_bridge.scene import PhysicsConfig, Scene, build_scene, load_physics_config, object_pose_in_tray
 from sim_bridge.tracking import Tracker, TrackingConfig, check_mode, load_tracking_config, make_tracker
 
+#: [s] the robot clock at a reset of the simulator (its time 0): a JTC reads a zero stamp as "now",
+#: and a controller stamps its first messages a period and a half before its tick, so the clock
+#: must not start at 0 (``sim_bridge`` publishes ``/clock`` from here; the lockstep evaluation
+#: reads its executor on the same clock)
+CLOCK_START = 1.0
+
 
 @dataclass(frozen=True)
 class SimulatorConfig:
@@ -280,8 +286,7 @@ class Simulator:
     def track(self, q_tgt: np.ndarray, dq_tgt: np.ndarray, ddq_tgt: np.ndarray) -> StepResult:
         """Advance ``len(q_tgt)`` physics steps following explicit per-step joint targets.
 
-        The interface of an online interpolator (``sim_bridge``'s ruckig stream): row k is the
-        target at the *start* of physics step k, with its acceleration as feed-forward.
+        Row k is the target at the *start* of physics step k, with its acceleration as feed-forward.
 
         Args:
             q_tgt, dq_tgt, ddq_tgt: (n, 7) [rad, rad/s, rad/s^2], n >= 1, finite.
