@@ -1,36 +1,37 @@
-"""``sim_bridge``: the ROS 2 node that owns the lockstep MuJoCo simulator of the waiter scene.
+"""``sim_bridge``: the ROS 2 node that owns the MuJoCo simulator of the waiter scene.
 
-It plays the role of the real Panda: it takes one-point joint commands (q, dq, ddq) on
-``joint_command`` and publishes the measured joint state, the simulation clock and the ground
-truth of the tray and the object. All stamps are *simulation* time (the ``/clock`` it publishes;
-run other nodes with ``use_sim_time:=true``). The clock never runs backwards: ``~/reset`` restarts
-the simulator but the published time keeps counting from where it was.
+It plays the role of the real Panda and its ``joint_trajectory_controller`` (JTC): it executes the
+``trajectory_msgs/JointTrajectory`` messages of ``joint_command`` exactly as a stock ROS 2 Jazzy
+JTC does (:class:`sim_bridge.jtc.TrajectoryExecutor`: JTC's validation and rejection reasons, a new
+message replaces the running trajectory at the next 1 kHz update, the spline from the point
+before it, hold after the last point, ``cmd_timeout``), and publishes the measured joint state, the
+simulation clock and the ground truth of the tray and the object. All stamps are *robot* time (the
+``/clock`` it publishes; run other nodes with ``use_sim_time:=true``): it starts at
+:data:`sim_bridge.simulator.CLOCK_START` (a JTC reads a zero stamp as "now") and never runs
+backwards: ``~/reset`` restarts the simulator and the executor (holding the start configuration),
+but the published time keeps counting from where it was. A message is validated against the
+simulation clock at its arrival; a rejected one is logged with JTC's reason and counted on
+``/diagnostics``.
 
 Modes (parameter ``sync``):
 
 * real time (default): a thread paced by the monotonic clock at ``joint_state_rate`` (500 Hz:
-  every 2 ms) advances the physics to the wall clock (1 kHz steps; a bridge that falls more than
-  0.1 s behind lets the simulation clock slow down instead of jumping) and publishes
-  ``/joint_states`` each tick, ``/clock`` at ``clock_rate``. Commands are interpolated to 1 kHz
-  within the joint velocity, acceleration and jerk limits (quintic segments, ruckig beyond the
-  limits) on a phase-locked grid of control periods (:mod:`sim_bridge.command_stream`): a period
-  without a command coasts; a command that missed its boundary runs over the rest of its period;
-  when the newest command is older than ``command_timeout`` (its header stamp, in simulation
-  time, against the simulation clock; an unstamped command or one stamped far ahead of the
-  simulation clock — a wall-clock stamp —
-  counts from when it was received) the bridge *brakes*: a jerk-limited stop, all joints
-  together, at ``brake_acceleration_scale`` of the joint acceleration limits.
-* sync (lockstep): every valid command advances exactly one control period (the interpolation
-  of real time from the current target to the command, or with ``interpolation: hold`` the in-process evaluation's
-  held-acceleration interpolation of :meth:`Simulator.step`, for bit-exact experiments), then the
-  state is published once. Until the first command (and again after a reset) the current state
-  is republished at 2 Hz with an unchanged stamp so that a lockstep controller can start; a
-  controller should answer each new stamp once.
+  every 2 ms) advances the physics (1 kHz steps, the executor updated at each) to the wall clock
+  (a bridge that falls more than 0.1 s behind lets the simulation clock slow down instead of
+  jumping) and publishes ``/joint_states`` each tick, ``/clock`` at ``clock_rate``. A message is
+  handed to the executor on arrival and taken at the next update; after its last point the
+  executor holds it.
+* sync (lockstep): every valid message is handed to the executor, then exactly one control period
+  is simulated and the state is published once (as the in-process evaluation,
+  :func:`cvmpc_ros.evaluation.episode.run_episode`, does); a rejected message advances nothing.
+  Until the first valid message (and again after a reset) the current state is republished at
+  2 Hz with an unchanged stamp so that a lockstep controller can start; a controller should
+  answer each new stamp once.
 
 Ground truth (``/sim/tray_pose``, ``/sim/object_pose``, ``/sim/slip``) is published once per control
 period, ``/sim/markers`` (tray, object, goal of the last ``/goal_pose``) at ``marker_rate``, and
-``/diagnostics`` (the command stream's counters: commands consumed, periods coasted, commands
-dropped, phase corrections, brakes, real-time lag) at 1 Hz.
+``/diagnostics`` (the executor's counters: messages received, rejected with the last reason,
+replaced, command timeouts; real-time lag) at 1 Hz.
 
 QoS: every topic is reliable, keep-last depth 10 (simpler than the sensor-data profile, and it
 matches any subscriber).
@@ -42,48 +43,66 @@ Topics, services and parameters are listed in :data:`HELP` (``sim_bridge --help`
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import threading
 import time
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cvmpc_ros.nodes.runtime import spin_node
 
-HELP = """\
-The MuJoCo simulation of the Panda robot waiter as a ROS 2 node (node name 'sim_bridge').
+if TYPE_CHECKING:  # MuJoCo is imported only once the node starts (--help stays fast)
+    from sim_bridge.simulator import Executor
 
-Publishes (simulation time stamps, reliable QoS depth 10):
+HELP = """\
+The MuJoCo simulation of the Panda robot waiter as a ROS 2 node (node name 'sim_bridge'), with
+the robot's joint_trajectory_controller (ROS 2 Jazzy JTC) emulated.
+
+Publishes (robot-clock stamps from 1.0 s, reliable QoS depth 10):
   /joint_states      sensor_msgs/JointState     measured q, dq, tau of panda_joint1..7
   /clock             rosgraph_msgs/Clock        simulation time (use_sim_time for other nodes)
   /sim/tray_pose     geometry_msgs/PoseStamped  tray pose, frame 'world' (robot base)
   /sim/object_pose   geometry_msgs/PoseStamped  object pose, frame 'tray'
   /sim/slip          std_msgs/Float64           object displacement on the tray since reset [m]
   /sim/markers       visualization_msgs/MarkerArray  tray, object and goal for RViz, frame 'world'
-  /diagnostics       diagnostic_msgs/DiagnosticArray  command-stream counters, 1 Hz
+  /diagnostics       diagnostic_msgs/DiagnosticArray  trajectories received, rejected (and the
+                     last reason), replaced, command timeouts; 1 Hz
 Subscribes:
-  joint_command      trajectory_msgs/JointTrajectory with one point (q, dq, ddq) for all 7 joints
+  joint_command      trajectory_msgs/JointTrajectory, executed as a JTC does: all 7 joints,
+                     strictly increasing time_from_start, last point at rest, no effort; stamp
+                     zero = start on arrival, a trajectory wholly in the past is rejected; a new
+                     message replaces the running one; the last point is held
   /goal_pose         geometry_msgs/PoseStamped  only shown as a marker
 Services:
   ~/reset            std_srvs/Trigger           put robot and object back to the start
 Parameters (--ros-args -p NAME:=VALUE, or --params-file config/sim_bridge.yaml):
   object             object name or YAML path (default 'cube')
   start              start configuration 'center' or 'left' (default 'center')
-  sync               lockstep: each joint_command advances one control period (default false)
-  joint_state_rate   [Hz] real time: /joint_states and /clock rate, 1..1000 (default 500);
+  sync               lockstep: each valid joint_command advances one control period (default false)
+  tracking           the simulated robot's joint controller: 'computed_torque' (default) or
+                     'franka_pid' (franka_ros2's effort PID with gravity compensation)
+  interpolate_from_desired_state  JTC: splice a new trajectory onto the desired state (default
+                     true, as franka_ros2) instead of the measured one
+  allow_nonzero_velocity_at_trajectory_end  JTC: accept a last point that moves (default false)
+  cmd_timeout        [s] JTC: hold the measured position this long after the last point
+                     (default 0.0 = off, JTC's default)
+  joint_state_rate   [Hz] real time: /joint_states rate, 1..1000 (default 500);
                      sync: one state per command
-  command_timeout    [s] real-time mode: brake to rest when the last command is older (default 0.1)
-  brake_acceleration_scale  fraction of the joint acceleration limits used to brake (default 0.5)
-  interpolation      sync mode: 'ruckig' (jerk-limited, default) or 'hold' (the in-process
-                     evaluation's held acceleration, bit-exact); real time always uses ruckig
-  marker_rate        [Hz] /sim/markers rate (default 10)
-  command_convention how the commands were integrated: 'semi_implicit' (default, this package's
-                     controllers: dq is the period's average velocity) or 'exact' (the state at
-                     the command's time)
   clock_rate         [Hz] real time: /clock rate, at most joint_state_rate (default 100; every
                      subscriber with use_sim_time handles each /clock message)
+  marker_rate        [Hz] /sim/markers rate (default 10)
 """
+
+_NUMBER = re.compile(r"[-+]?\d+(?:\.\d*)?(?:e[-+]?\d+)?")
+
+
+def rejection_kind(reason: str) -> str:
+    """A rejection reason without its numbers: a new kind of rejection is always logged, repeats of
+    one kind (whatever their stamps or values) are throttled."""
+    return _NUMBER.sub("#", reason)
 
 
 def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
@@ -93,6 +112,18 @@ def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
         prog="sim_bridge", description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     return parser.parse_args(remove_ros_args(["sim_bridge", *argv])[1:])
+
+
+class _RobotClock:
+    """A trajectory executor read on the robot clock: simulation time + ``offset`` (CLOCK_START plus the
+    simulation time before the last reset)."""
+
+    def __init__(self, executor: Executor, offset: float):
+        self.jtc = executor
+        self.offset = offset
+
+    def update(self, t: float, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.jtc.update(t + self.offset, q, dq)
 
 
 def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
@@ -109,10 +140,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
     from trajectory_msgs.msg import JointTrajectory
     from visualization_msgs.msg import MarkerArray
 
-    from cvmpc_ros.errors import ConfigError, CvmpcError
+    from cvmpc_ros.errors import CvmpcError
     from cvmpc_ros.nodes.conversions import (
         MarkerSpec,
-        joint_trajectory_to_command,
+        joint_trajectory_msg_to_raw,
         pose_stamped_to_arrays,
         sec_to_time,
         to_diagnostic_array,
@@ -120,10 +151,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         to_marker_array,
         to_pose_stamped,
     )
-    from sim_bridge.command_stream import CommandStream, StreamConfig
-    from sim_bridge.interpolator import InterpolatorLimits, JointInterpolator, velocity_lead
+    from sim_bridge.jtc import JtcConfig, TrajectoryExecutor, TrajectoryRejected
     from sim_bridge.markers import GOAL_ID, scene_markers
-    from sim_bridge.simulator import Simulator, StepResult
+    from sim_bridge.simulator import CLOCK_START, Simulator, StepResult
+    from sim_bridge.tracking import check_mode
 
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -140,39 +171,35 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             obj = str(self.declare_parameter("object", "cube", desc("object name or YAML path")).value)
             self.start = str(self.declare_parameter("start", "center", desc("'center' or 'left'")).value)
             self.sync = bool(self.declare_parameter("sync", False, desc("lockstep mode")).value)
+            tracking = str(self.declare_parameter(
+                "tracking", "computed_torque", desc("joint controller: 'computed_torque' or 'franka_pid'")).value)
+            from_desired = bool(self.declare_parameter(
+                "interpolate_from_desired_state", True,
+                desc("JTC: splice new trajectories onto the desired state (else the measured one)")).value)
+            nonzero_end = bool(self.declare_parameter(
+                "allow_nonzero_velocity_at_trajectory_end", False,
+                desc("JTC: accept a last point with velocity")).value)
+            cmd_timeout = float(self.declare_parameter(
+                "cmd_timeout", 0.0, desc("[s] JTC: hold the measured position this long after the last "
+                                         "point (0: off)", 0.0)).value)
             rate = float(self.declare_parameter(
                 "joint_state_rate", 500.0, desc("[Hz] /joint_states rate (real time)", 1.0, 1000.0)).value)
-            timeout = float(self.declare_parameter(
-                "command_timeout", 0.1, desc("[s] brake when the last command is older", 0.0)).value)
-            brake = float(self.declare_parameter(
-                "brake_acceleration_scale", 0.5, desc("fraction of the acceleration limits", 1e-3, 1.0)).value)
-            self.interpolation = str(self.declare_parameter(
-                "interpolation", "ruckig", desc("sync mode: 'ruckig' or 'hold'")).value)
             marker_rate = float(self.declare_parameter(
                 "marker_rate", 10.0, desc("[Hz] /sim/markers rate", 0.1, 1000.0)).value)
-            convention = str(self.declare_parameter(
-                "command_convention", "semi_implicit",
-                desc("how commands were integrated: 'semi_implicit' (this package's controllers) or 'exact'")).value)
             clock_rate = float(self.declare_parameter(
                 "clock_rate", 100.0, desc("[Hz] real time: /clock rate, at most joint_state_rate", 1.0, 1000.0)).value)
-            if self.interpolation not in ("ruckig", "hold"):
-                raise ConfigError(f"interpolation must be 'ruckig' or 'hold', got '{self.interpolation}'",
-                                  field="interpolation")
-            if self.interpolation == "hold" and not self.sync:
-                raise ConfigError("interpolation 'hold' needs sync mode (real time always uses ruckig)",
-                                  field="interpolation")
+            check_mode(tracking, field="tracking")  # before the (slow) simulator is built
 
-            self.sim = Simulator(object=obj)
+            self.sim = Simulator(object=obj, tracking=tracking)
             self.names = list(self.sim.panda_cfg.joint_names)
             self.period = self.sim.config.control_period
             self.h = self.sim.physics.timestep
-            lim = self.sim.panda_cfg.limits
-            interp = JointInterpolator(
-                InterpolatorLimits(np.asarray(lim.velocity), np.asarray(lim.acceleration), np.asarray(lim.jerk)),
-                self.h, brake_acceleration_scale=brake,
-                velocity_lead=velocity_lead(convention, self.sim.config.control_period))
-            self.stream = CommandStream(interp, StreamConfig(period_steps=self.sim.substeps, timestep=self.h,
-                                                             timeout=timeout))
+            self.jtc = TrajectoryExecutor(JtcConfig(
+                joint_names=tuple(self.names), update_period=self.h,
+                interpolate_from_desired_state=from_desired,
+                allow_nonzero_velocity_at_trajectory_end=nonzero_end, cmd_timeout=cmd_timeout))
+            self.t_offset = 0.0  # [s] simulation time before the last reset (the clock never goes back)
+            self.clocked = _RobotClock(self.jtc, CLOCK_START)
             self.max_catchup = max(1, round(0.1 / self.h))  #: [steps] beyond this the sim clock slows down
             self.marker_every = max(1, round(1.0 / (marker_rate * self.h)))  #: [steps]
             self.marker_periods = max(1, round(self.marker_every / self.sim.substeps))  #: sync: [periods]
@@ -192,35 +219,34 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             self.create_service(Trigger, "~/reset", self.on_reset)
 
             self.steady = Clock(clock_type=ClockType.STEADY_TIME)
-            self.lock = threading.Lock()  #: simulator + command stream: real-time thread vs callbacks
+            self.lock = threading.Lock()  #: simulator + executor: real-time thread vs callbacks
             self.running = True
             self.clock_every = max(1, round(rate / clock_rate))  #: publish /clock every k-th tick
             self.n_ticks = 0
-            self.t_offset = 0.0  # [s] simulation time before the last reset (the clock never goes back)
-            self.n_dropped = 0  # invalid commands
             self.lag_steps = 0  # physics steps given up to stay near real time (the sim clock slowed)
-            self._wall_stamp_warned = False
+            self._last_kind = ""  # kind of the last logged rejection
+            self.idle = True  # sync: republish the state until the first valid command
             self.res = self._reset()
             if self.sync:
-                self.idle = True  # republish the state until the first command
                 self.create_timer(0.5, self.on_idle, clock=self.steady)
             else:
                 # The 500 Hz loop runs in its own thread, paced by the monotonic clock: a 2 ms rclpy
                 # timer costs about a third of a core in executor overhead alone on this machine.
-                # The executor thread keeps the 50 Hz commands, goals and services.
+                # The executor thread keeps the commands, goals and services.
                 self.tick_period = 1.0 / rate
                 self.rt_thread = threading.Thread(target=self.run_real_time, name="sim_bridge_rt", daemon=True)
                 self.rt_thread.start()
             self.create_timer(1.0, self.publish_diagnostics, clock=self.steady)
             self.get_logger().info(
-                f"sim_bridge: object '{self.sim.object.name}', start '{self.start}', "
-                f"{'sync (lockstep, ' + self.interpolation + ')' if self.sync else f'real-time, {rate:g} Hz states'}"
-                f", control period {self.period:g} s")
+                f"sim_bridge: object '{self.sim.object.name}', start '{self.start}', tracking '{tracking}', "
+                f"{'sync (lockstep)' if self.sync else f'real-time, {rate:g} Hz states'}"
+                f", control period {self.period:g} s, JTC at {1.0 / self.h:g} Hz "
+                f"(interpolate_from_desired_state {str(from_desired).lower()}, cmd_timeout {cmd_timeout:g} s)")
 
         # ------------------------------------------------------------ state
         def now(self) -> float:
-            """[s] the published simulation clock."""
-            return self.t_offset + self.sim.time
+            """[s] the published robot clock (also the executor's)."""
+            return CLOCK_START + self.t_offset + self.sim.time
 
         def wall(self) -> float:
             return time.monotonic()
@@ -228,11 +254,16 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         def _reset(self) -> StepResult:
             self.t_offset += self.sim.time
             res = self.sim.reset(start=self.start)
-            self.stream.reset(res.q, t0=self.t_offset)
+            self.clocked.offset = CLOCK_START + self.t_offset
+            self.jtc.reset(res.q, self.now())  # holding the start, nothing pending
             self.wall0 = self.wall()
             self.res = res
             self.publish(res, truth=True)
             return res
+
+        def steps(self) -> int:
+            """Physics steps since the last reset."""
+            return round(self.sim.time / self.h)
 
         def publish(self, res: StepResult, truth: bool, clock: bool = True) -> None:
             t = sec_to_time(self.now())
@@ -251,50 +282,43 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
 
         def publish_diagnostics(self) -> None:
             with self.lock:
-                self._publish_diagnostics()
-
-        def _publish_diagnostics(self) -> None:
-            st = self.stream.stats
-            values = {"mode": "sync" if self.sync else "real-time", "commands": st.commands,
-                      "consumed": st.consumed, "coasted": st.coasted, "gaps": st.gaps, "dropped_full_queue": st.dropped,
-                      "dropped_invalid": self.n_dropped, "infeasible": st.infeasible,
-                      "phase_shifts": st.phase_shifts, "brakes": st.brakes,
-                      "lag_ms": self.lag_steps * self.h * 1e3, "sim_time": f"{self.now():.3f}"}
+                st = self.jtc.stats
+                values = {"mode": "sync" if self.sync else "real-time", "tracking": self.sim.tracking,
+                          "received": st.received, "rejected": st.rejected, "replaced": st.replaced,
+                          "timeouts": st.timeouts, "last_rejection": st.last_rejection,
+                          "holding": self.jtc.holding, "lag_ms": self.lag_steps * self.h * 1e3,
+                          "sim_time": f"{self.now():.3f}"}
+                stamp = sec_to_time(self.now())
             self.pub_diag.publish(to_diagnostic_array(
                 f"{self.get_name()}: simulated robot", "ok", "running", values,
-                stamp=sec_to_time(self.now()), hardware_id="panda-sim"))
+                stamp=stamp, hardware_id="panda-sim"))
 
         # ------------------------------------------------------------ callbacks
         def on_command(self, msg: JointTrajectory) -> None:
-            try:
-                q, dq, ddq, stamp = joint_trajectory_to_command(msg, self.names)
-            except CvmpcError as exc:
-                self.n_dropped += 1
-                self.get_logger().warning(
-                    f"dropped joint_command ({self.n_dropped} so far): {exc}", throttle_duration_sec=2.0)
-                return
-            if self.sync:
-                self.idle = False
-                self.step_sync(q, dq, ddq)
-                return
-            now = self.now()
-            if stamp > now + 1.0 and not self._wall_stamp_warned:
-                self._wall_stamp_warned = True
-                self.get_logger().warning(
-                    f"joint_command stamped {stamp:.3f} s, ahead of the simulation clock "
-                    f"{now:.3f} s (use_sim_time?): timing commands by their arrival instead")
+            raw = joint_trajectory_msg_to_raw(msg)
             with self.lock:
-                self.stream.push(q, dq, ddq, stamp)
+                try:
+                    self.jtc.receive(raw, now=self.now())  # taken at the next update (JTC)
+                except TrajectoryRejected as exc:
+                    self._log_rejection(exc.reason)
+                    return
+                if self.sync:
+                    self.idle = False
+                    self.step_sync()
 
-        def step_sync(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> None:
+        def _log_rejection(self, reason: str) -> None:
+            text = f"joint_command rejected ({self.jtc.stats.rejected} so far): {reason}"
+            kind = rejection_kind(reason)
+            if kind != self._last_kind:  # a new kind of rejection: always in the log
+                self._last_kind = kind
+                self.get_logger().warning(text)
+            else:
+                self.get_logger().warning(text, throttle_duration_sec=2.0)
+
+        def step_sync(self) -> None:
+            """Lockstep: one control period of the executor, then the state (caller holds the lock)."""
             try:
-                if self.interpolation == "hold":
-                    self.res = self.sim.step((q, dq, ddq))
-                else:
-                    interp = self.stream.interp
-                    if not interp.command(q, dq, ddq, self.period):
-                        interp.coast()
-                    self.res = self.sim.track(*interp.advance(self.sim.substeps))
+                self.res = self.sim.follow(self.clocked, self.sim.substeps)
             except CvmpcError as exc:  # validated already; keep running whatever happens
                 self.get_logger().warning(f"step failed: {exc}", throttle_duration_sec=1.0)
                 return
@@ -302,10 +326,13 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             if round(self.sim.time / self.period) % self.marker_periods == 0:
                 self.publish_markers()
 
+        def shutting_down(self) -> bool:
+            return not self.running or not self.context.ok()
+
         def run_real_time(self) -> None:
             """Real time: every tick_period, advance the physics to the wall clock and publish."""
             next_t = time.monotonic()
-            while self.running:
+            while not self.shutting_down():
                 next_t += self.tick_period
                 delay = next_t - time.monotonic()
                 if delay > 0.0:
@@ -314,26 +341,30 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                     next_t = time.monotonic()
                 try:
                     with self.lock:
+                        if self.shutting_down():
+                            break
                         self.on_tick()
                 except Exception as exc:  # keep the simulated robot alive whatever happens
+                    if self.shutting_down():  # Ctrl-C: the context went away under the publishers
+                        break
                     self.get_logger().error(f"real-time tick failed: {exc!r}", throttle_duration_sec=1.0)
 
         def on_tick(self) -> None:
             """Advance the physics to the wall clock and publish the state (caller holds the lock)."""
-            n = int((self.wall() - self.wall0) / self.h) - self.stream.steps
+            before = self.steps()
+            n = int((self.wall() - self.wall0) / self.h) - before
             if n <= 0:
                 return
             if n > self.max_catchup:  # far behind: slow the simulation clock down instead of jumping
                 self.lag_steps += n - self.max_catchup
                 self.wall0 += (n - self.max_catchup) * self.h
                 n = self.max_catchup
-            before = self.stream.steps
             try:
-                self.res = self.sim.track(*self.stream.advance(n))
+                self.res = self.sim.follow(self.clocked, n)
             except CvmpcError as exc:
                 self.get_logger().warning(f"step failed: {exc}", throttle_duration_sec=1.0)
                 return
-            after = self.stream.steps
+            after = self.steps()
             period_steps = self.sim.substeps
             self.n_ticks += 1
             self.publish(self.res, truth=after // period_steps != before // period_steps,
@@ -349,16 +380,17 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
 
         def on_idle(self) -> None:
             if self.idle:
-                self.publish(self.res, truth=True)
+                with self.lock:
+                    self.publish(self.res, truth=True)
 
         def on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
             try:
                 with self.lock:
                     self.res = self._reset()
+                    self.idle = True
             except CvmpcError as exc:
                 response.success, response.message = False, str(exc)
                 return response
-            self.idle = True
             response.success = True
             response.message = f"reset to '{self.start}' at t = {self.now():.3f} s"
             self.get_logger().info(response.message)
@@ -370,7 +402,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         if thread is not None:
             thread.join(timeout=1.0)
 
-    return spin_node("sim_bridge", SimBridge, ros_argv, on_exit=stop)
+    rc = spin_node("sim_bridge", SimBridge, ros_argv, on_exit=stop)
+    return 2 if rc == 1 else rc  # a bad parameter (tracking, object, start): a usage error
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -379,6 +412,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     Args:
         argv: command-line arguments without the program name (default ``sys.argv[1:]``),
             ROS arguments (``--ros-args ...``) included.
+
+    Returns:
+        0, or 2 for a bad parameter (one line on stderr).
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parse_args(argv)  # --help exits here, before rclpy.init
