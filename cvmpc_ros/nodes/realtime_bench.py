@@ -260,9 +260,9 @@ def run(args: argparse.Namespace) -> int:
             "status_changes": [(round(t - t0, 2), d.get("status", ""), d.get("reason", ""))
                                for i, (t, d) in enumerate(zip(diag_t, diags, strict=True))
                                if t >= t0 and (i == 0 or d.get("status") != diags[i - 1].get("status"))],
-            "bridge": {k: b_count(k) for k in ("commands", "consumed", "late", "gaps", "coasted",
-                                                "dropped_full_queue", "phase_shifts", "brakes")}
-                      | {"lag_ms": float(b_last.get("lag_ms", "nan"))},
+            "bridge": {k: b_count(k) for k in ("received", "rejected", "replaced", "timeouts")}
+                      | {"lag_ms": float(b_last.get("lag_ms", "nan")),
+                         "last_rejection": b_last.get("last_rejection", "")},
             "cpu_share": cpu,
             "cpu_count": os.cpu_count(),
             "loadavg_before": list(load_before),
@@ -290,9 +290,9 @@ def run(args: argparse.Namespace) -> int:
               f"{result['tracking_error_rad_max']:.3f} rad); {result['fallbacks']} periods sent from the previous "
               f"step's plan (the step overran)")
         b = result["bridge"]
-        print(f"  sim_bridge: {b['consumed']} of {b['commands']} commands used, {b['late']} late (run over the "
-              f"rest of their period), {b['gaps']} periods coasted over, {b['dropped_full_queue']} dropped, "
-              f"{b['phase_shifts']} phase corrections, {b['brakes']} brakes, real-time lag {b['lag_ms']:.0f} ms")
+        print(f"  sim_bridge (JTC): {b['received']} trajectories received, {b['rejected']} rejected"
+              + (f" (last: {b['last_rejection']})" if b["rejected"] else "")
+              + f", {b['replaced']} replaced, {b['timeouts']} command timeouts, real-time lag {b['lag_ms']:.0f} ms")
         print("  p95 per 10 s: " + ", ".join(f"{w['p95_ms']:.1f}" for w in windows) + " ms; controller step p95 "
               + ", ".join(f"{w['controller_step_ms_p95']:.1f}" for w in windows) + " ms")
         print(f"  CPU [cores]: sim_bridge {cpu['sim_bridge']:.2f}, controller {cpu['controller']:.2f}, "
