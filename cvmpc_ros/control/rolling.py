@@ -16,10 +16,12 @@ Why this shape (each point is an exact state of one C2 trajectory, see
 before a message's first point; after it, it samples the message's own segments. The first point,
 t_k, is already past when the message arrives (it is computed during period k), and the segments
 up to knot k+D-1 are the same as in the previous message. So a message arriving any time before
-t_{k+D-1} — up to D-1 periods late — changes the executed motion by nothing, a lost message is
-covered by the previous one (which holds the same knots, then its own plan), and a controller
-that falls silent leaves the robot its plan and a stop the object tolerates. The price is D
-periods between a new goal and the first knot that serves it.
+t_{k+D-1} changes the executed motion by nothing; after m lost messages the next one must arrive
+before t_{k+D-1-m} (the robot runs an older message's plan meanwhile). With the controller's tick
+in the middle of its period (:class:`~cvmpc_ros.control.loop.ControlLoop`) and D = 4 that leaves
+50 ms from the tick for the step and the delivery, 30 ms after one lost message. A controller that
+falls silent leaves the robot its plan and a stop the object tolerates. The price is D periods
+between a new goal and the first knot that serves it.
 
 :class:`RollingPlanner` is ROS-free: the node and the in-process evaluation call it alike.
 """
@@ -39,7 +41,7 @@ from cvmpc_ros.control.joint_trajectory import JointTrajectory, rolling, sample
 class RollingConfig:
     """Section ``rolling`` of a controller file."""
 
-    commit_periods: int = 3  #: [-] D: knots each message repeats from the previous one (from its period's start)
+    commit_periods: int = 4  #: [-] D: knots each message repeats from the previous one (from its period's start)
     plan_periods: int = 4  #: [-] knots of the optimizer's plan after the new one, before the tail
 
 

@@ -1,0 +1,200 @@
+"""The rolling trajectories the controller sends, against the rules of a stock JTC and its executor.
+
+The messages come from the real controller loop (mpc-friction driving to a goal); the robot side is
+the emulated joint_trajectory_controller (sim_bridge.jtc) and, for the stop, the MuJoCo simulator.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import pytest
+import torch
+from jtc_rules import violations
+
+from cvmpc_ros.control.factory import make_controller
+from cvmpc_ros.control.loop import ControlLoop, LoopConfig
+from cvmpc_ros.control.rolling import start_on_arrival
+from cvmpc_ros.evaluation.episode import CLOCK_START
+from cvmpc_ros.nodes.conversions import to_joint_trajectory_msg
+from sim_bridge.jtc import JtcConfig, TrajectoryExecutor
+
+GOAL = np.array([0.55, 0.25, 0.50])  # [m]
+H = 0.001  # [s] JTC update period
+T = 0.02  # [s] control period
+
+
+def _messages(name: str, n: int) -> tuple[Any, list[Any]]:
+    """n periods of the controller loop (lockstep: the measured state is the desired one)."""
+    ctl = make_controller(name, "cube")
+    q0 = ctl.panda.config.home_q("center")
+    ctl.reset(q0)
+    loop = ControlLoop(ctl, ctl.planner(), LoopConfig(sync=True))
+    assert loop.on_goal(GOAL, "world") == ""
+    ticks = []
+    q, dq = q0, np.zeros(7)
+    for k in range(n):
+        t = CLOCK_START + k * T
+        loop.on_joint_state(q, dq, t, t)
+        tk = loop.tick(t, t)
+        assert tk is not None
+        loop.published(t)
+        ticks.append(tk)
+        q, dq, _ = loop.planner.desired(t + T)
+    return ctl, ticks
+
+
+@pytest.fixture(scope="module")
+def run() -> tuple[Any, list[Any]]:
+    return _messages("mpc-friction", 60)
+
+
+def _tick_time(tk: Any) -> float:
+    """[s] when the loop computed ``tk`` (mid-period: the grid starts 1.5 periods before the first tick)."""
+    return CLOCK_START + (tk.k - 1) * T
+
+
+def _execute(ctl: Any, arrivals: list[tuple[float, Any]], t_end: float) -> np.ndarray:
+    """The executor's desired (q, dq, ddq) at every update from CLOCK_START to t_end, messages handed
+    over at their arrival times: (n, 3, nq)."""
+    ex = TrajectoryExecutor(JtcConfig(joint_names=tuple(ctl.panda.config.joint_names), update_period=H))
+    q0 = ctl.panda.config.home_q("center")
+    ex.reset(q0, CLOCK_START)
+    arrivals = sorted(arrivals, key=lambda a: a[0])
+    out = []
+    i = 0
+    n = round((t_end - CLOCK_START) / H)
+    for j in range(1, n):
+        t = CLOCK_START + j * H
+        while i < len(arrivals) and arrivals[i][0] <= t - H / 2:
+            ex.receive(arrivals[i][1], now=arrivals[i][0])
+            i += 1
+        out.append(np.stack(ex.update(t, q0, np.zeros(7))))
+    return np.array(out)
+
+
+def test_every_message_is_accepted_by_a_stock_jtc(run: tuple[Any, list[Any]]) -> None:
+    ctl, ticks = run
+    names = list(ctl.panda.config.joint_names)
+    assert any(tk.stepped and np.abs(tk.dq).max() > 0.1 for tk in ticks)  # it moves
+    for tk in ticks:
+        msg = to_joint_trajectory_msg(tk.trajectory, names)
+        # arriving at the end of the budget of commit_periods 4: three periods after its period began
+        t_arrive = _tick_time(tk) + 0.05
+        assert violations(msg, names, now=t_arrive) == [], tk.k
+        z = to_joint_trajectory_msg(start_on_arrival(tk.trajectory, t_arrive), names)
+        assert violations(z, names, now=t_arrive) == [], tk.k
+
+
+def test_consecutive_messages_agree_on_the_committed_knots(run: tuple[Any, list[Any]]) -> None:
+    ctl, ticks = run
+    D = ctl.spec.rolling.commit_periods
+    for a, b in zip(ticks, ticks[1:], strict=False):
+        ta, tb = a.trajectory, b.trajectory
+        assert b.k == a.k + 1 and tb.stamp == pytest.approx(ta.stamp + T)
+        # b's first D knots are a's knots k+1 .. k+D: bit for bit
+        np.testing.assert_array_equal(tb.positions[:D], ta.positions[1:D + 1])
+        np.testing.assert_array_equal(tb.velocities[:D], ta.velocities[1:D + 1])
+        np.testing.assert_array_equal(tb.accelerations[:D], ta.accelerations[1:D + 1])
+        assert not np.any(tb.velocities[-1]) and not np.any(tb.accelerations[-1])  # ends at rest
+
+
+def test_late_jittered_and_lost_messages_change_nothing(run: tuple[Any, list[Any]]) -> None:
+    """Delivered at their tick (lockstep) or up to 25 ms later (a 15 ms step and 10 ms on the way)
+    with every 5th lost: the JTC's desired trajectory is the same at every 1 kHz update. (The tick
+    lies mid-period; with commit_periods 4 the budget ends 1.5 periods after it when the message
+    before was lost.)"""
+    ctl, ticks = run
+    rng = np.random.default_rng(3)
+    t_end = CLOCK_START + len(ticks) * T
+    on_time = [(_tick_time(tk), tk.trajectory) for tk in ticks]
+    late = [(t + float(rng.uniform(0.0, 0.025)), tr) for i, (t, tr) in enumerate(on_time) if i % 5 != 4]
+    a = _execute(ctl, on_time, t_end)
+    b = _execute(ctl, late, t_end)
+    assert np.abs(a[:, 1]).max() > 0.1  # moving
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
+    # starting on arrival instead (zero stamps) does depend on the delivery
+    zero = [(t, start_on_arrival(tr, t)) for t, tr in late]
+    c = _execute(ctl, zero, t_end)
+    assert np.abs(c - a).max() > 1e-6
+
+
+def test_silence_ends_in_the_planned_stop(run: tuple[Any, list[Any]]) -> None:
+    """The controller falls silent mid-motion: the robot runs the last plan and its braking tail to
+    rest, within the tail's joint limits, with the tray inside the object's friction cone."""
+    ctl, ticks = run
+    cut = 30
+    arrivals = [(_tick_time(tk) + 0.01, tk.trajectory) for tk in ticks[:cut]]
+    des = _execute(ctl, arrivals, CLOCK_START + 4.0)
+    q, dq, ddq = des[:, 0], des[:, 1], des[:, 2]
+    assert np.abs(dq[cut * 20]).max() > 0.1  # moving when it stopped hearing
+    assert np.abs(dq[-1]).max() == 0.0 and np.abs(ddq[-1]).max() == 0.0  # at rest, held
+    br = ctl.spec.braking
+    a_max = np.asarray(ctl.panda.config.limits.acceleration)
+    assert np.all(np.abs(ddq[cut * 20:]) <= a_max * max(br.acceleration_fraction, 1.0) + 1e-9)
+    from cvmpc_ros.control.friction import FrictionConeModel
+    from cvmpc_ros.robot.kinematics import TrayKinematics
+
+    cone = next(c for c in ctl.rollout.costs if c.name == "friction_cone")
+    model = FrictionConeModel(cone.model.obj, cone.model.cfg, dtype=torch.float64)
+    kin = TrayKinematics(ctl.panda, dtype=torch.float64)
+    tray = kin(*(torch.from_numpy(np.ascontiguousarray(x[cut * 20::5])) for x in (q, dq, ddq)))
+    assert float(model.violation(tray).max()) < 1e-6
+
+
+def test_braking_tail_is_exact_at_rest_and_within_its_limits() -> None:
+    ctl = make_controller("mpc-goal", "cube")
+    tail = ctl.planner().tail
+    q0 = ctl.panda.config.home_q("center")
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        v0, a0 = rng.uniform(-0.6, 0.6, 7), rng.uniform(-2.0, 2.0, 7)
+        q, v, a = tail(q0, v0, a0)
+        assert len(q) >= 2 and not np.any(v[-1]) and not np.any(a[-1])
+        assert np.all(np.abs(a) <= tail.a_lim + 1e-9)
+        # the knots of one C2 motion: a JTC quintic through them reproduces the Hermite stop
+        from cvmpc_ros.control.braking import hermite_stop
+        from cvmpc_ros.control.joint_trajectory import rolling, sample
+
+        n = len(q)
+        traj = rolling(0.0, T, np.vstack([q0, q]), np.vstack([v0, v]), np.vstack([a0, a]))
+        s = np.linspace(0.0, 1.0, 101)
+        qe, ve, ae, _ = hermite_stop(q0, v0, a0, n * T, s)
+        qs, vs, as_, _ = sample(traj, 0.0, T + s * n * T)
+        np.testing.assert_allclose(qs, qe, atol=1e-12)
+        np.testing.assert_allclose(vs, ve, atol=1e-10)
+        np.testing.assert_allclose(as_, ae, atol=1e-8)
+    assert tail(q0, np.zeros(7), np.zeros(7))[0].shape == (0, 7)  # at rest already: nothing to add
+
+
+def test_killed_controller_stops_the_arm_with_the_object_on_the_tray() -> None:
+    """Lockstep physics: the controller stops mid-motion; the simulated arm follows the last
+    message's plan and tail to rest, the cube slides under 2 mm."""
+    from cvmpc_ros.evaluation.episode import _Clocked
+    from sim_bridge.simulator import Simulator
+
+    ctl = make_controller("mpc-friction", "cube")
+    sim = Simulator("cube")
+    res = sim.reset(start="center")
+    ctl.reset(res.q)
+    loop = ControlLoop(ctl, ctl.planner(), LoopConfig(sync=True))
+    ex = TrajectoryExecutor(JtcConfig(joint_names=tuple(ctl.panda.config.joint_names), update_period=H))
+    ex.reset(res.q, res.time + CLOCK_START)
+    assert loop.on_goal(GOAL, "world") == ""
+    clocked = _Clocked(ex)
+    speed = 0.0
+    for _ in range(40):  # 0.8 s: well into the motion
+        t = res.time + CLOCK_START
+        loop.on_joint_state(res.q, res.dq, t, t)
+        tk = loop.tick(t, t)
+        assert tk is not None
+        ex.receive(tk.trajectory, now=t)
+        res = sim.follow(clocked, sim.substeps)
+        speed = float(np.abs(res.dq).max())
+    assert speed > 0.2
+    slip_before = res.slip
+    for _ in range(100):  # 2 s of silence
+        res = sim.follow(clocked, sim.substeps)
+    assert float(np.abs(res.dq).max()) < 1e-3
+    assert res.slip < 0.002, f"slip {res.slip * 1e3:.2f} mm (before the stop {slip_before * 1e3:.2f} mm)"
