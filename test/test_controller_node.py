@@ -43,103 +43,96 @@ def loop() -> Any:
     from cvmpc_ros.control.factory import make_controller
     from cvmpc_ros.control.loop import ControlLoop, LoopConfig
 
-    return ControlLoop(make_controller("mpc-goal", "cube"), LoopConfig())
+    ctl = make_controller("mpc-goal", "cube")
+    return ControlLoop(ctl, ctl.planner(), LoopConfig())
 
 
 def test_loop_rejects_goals_brakes_on_stale_states_and_resumes(loop: Any) -> None:
-    """The ROS-free state machine: rejection, moving, stale halt with a smooth stop, resume."""
-    from cvmpc_ros.nodes import controller_node as cn
+    """The ROS-free state machine on a fake clock: rejection, moving, stale halt with the planned
+    stop, resume on a new goal only, re-anchoring, disable, a restarted robot clock."""
+    from jtc_rules import violations
 
-    panda = loop.ctl.panda
-    q0 = panda.config.home_q("center")
-    a_max = np.asarray(panda.config.limits.acceleration)
-    assert loop.tick(0.0, 0.0) is None and loop.status == cn.IDLE  # no state yet
-    loop.on_joint_state(q0, np.zeros(7), 0.0, 0.0)
-    tk = loop.tick(0.0, 0.0)
-    assert tk is not None and loop.status == cn.IDLE and not tk.stepped
-    np.testing.assert_allclose(tk.q, q0)
-    assert loop.on_goal(np.array([0.5, 0.0, 0.45]), "tray") and loop.status == cn.REJECTED_GOAL
+    from cvmpc_ros.control import loop as lp
+    from cvmpc_ros.nodes.conversions import to_joint_trajectory_msg
+
+    names = list(loop.ctl.panda.config.joint_names)
+    D = loop.planner.cfg.commit_periods
+    q0 = loop.ctl.panda.config.home_q("center")
+
+    def ok(tk: Any, t: float) -> Any:
+        assert tk is not None and violations(to_joint_trajectory_msg(tk.trajectory, names), names, t) == []
+        return tk
+
+    t0 = 1.0
+    assert loop.tick(t0, t0) is None and loop.status == lp.IDLE  # no state yet
+    loop.on_joint_state(q0, np.zeros(7), t0, t0)
+    tk = ok(loop.tick(t0, t0), t0)
+    assert loop.status == lp.IDLE and not tk.stepped
+    np.testing.assert_allclose(tk.trajectory.positions, q0[None].repeat(len(tk.trajectory.times), 0))
+    assert loop.tick(t0 + 0.005, t0 + 0.005) is None  # the same period: sent already
+    assert loop.on_goal(np.array([0.5, 0.0, 0.45]), "tray") and loop.status == lp.REJECTED_GOAL
     assert "frame" in loop.last_rejection
     assert "outside the workspace" in loop.on_goal(np.array([2.0, 0.0, 0.45]), "world")
     assert loop.on_goal(np.array([0.5, 0.2, 0.45]), "world") == ""
-    t, q, dq = 0.0, q0.copy(), np.zeros(7)
-    for _ in range(15):  # track the command perfectly
+    t = t0
+    for _ in range(15):  # the robot tracks perfectly: the measured state is the desired one
         t += 0.02
+        q, dq, _ = loop.planner.desired(t)
         loop.on_joint_state(q, dq, t, t)
-        tk = loop.tick(t, t)
-        q, dq = tk.q, tk.dq
-    assert loop.status == cn.MOVING and tk.stepped and np.abs(dq).max() > 0.05
-    # real time computes each command from the one that goes out before it: the target state after
-    # a command, and rebasing onto it, continue the stream exactly
-    sent_state = loop.target_state()
-    assert loop.will_step(t, t) and not loop.will_step(t + 0.08, t + 0.08)  # stale by then
-    ahead = loop.tick(t, t)
-    assert ahead is not None and ahead.stepped
-    # the step's plan for the next periods (sent if the next steps overrun): chained like the
-    # controller's own commands (semi-implicit Euler at 20 ms), within the limits, and computed
-    # without touching the loop's target or the safety filter's memory
-    before = (loop.ctl.q_target.copy(), loop.ctl.dq_target.copy(), loop.ctl.safety.ddq_prev.copy())
-    chain = loop.prepare_fallback(ahead)
-    assert len(chain) == 3
-    q_prev, dq_prev = ahead.q, ahead.dq
-    for fb, after in chain:
-        np.testing.assert_allclose(fb.dq, dq_prev + 0.02 * fb.ddq, atol=1e-12)
-        np.testing.assert_allclose(fb.q, q_prev + 0.02 * fb.dq, atol=1e-12)
-        assert np.all(np.abs(fb.ddq) <= a_max + 1e-9) and not fb.stepped
-        np.testing.assert_array_equal(after[0], fb.q)
-        q_prev, dq_prev = fb.q, fb.dq
-    for x, y in zip(before, (loop.ctl.q_target, loop.ctl.dq_target, loop.ctl.safety.ddq_prev), strict=True):
-        np.testing.assert_array_equal(x, y)
-    assert loop.prepare_fallback(None) == []
-    # the first planned command went out instead of the next step's: continue from it
-    loop.rebase(chain[0][1])
-    np.testing.assert_array_equal(loop.ctl.q_target, chain[0][0].q)
-    np.testing.assert_array_equal(loop.ctl.safety.ddq_prev, chain[0][1][2])
-    loop.rebase(sent_state)  # nothing of `ahead` went out: back to what did
-    np.testing.assert_array_equal(loop.ctl.q_target, q)
-    np.testing.assert_array_equal(loop.ctl.dq_target, dq)
-    loop.check(t + 0.08, t + 0.08)  # the states went stale: halted
-    assert loop.status == cn.HALTED_STALE and not loop.will_step(t, t)
-    loop.on_joint_state(q, dq, t, t)  # fresh again (the stale check above halted the loop)
-    assert not loop.will_step(t, t)  # fresh states alone do not resume
+        tk = ok(loop.tick(t, t), t)
+    assert loop.status == lp.MOVING and tk.stepped and np.abs(tk.dq).max() > 0.05
+    # the states stop: after stale_timeout the loop halts and sends its knots with a stop right after
+    # the committed ones (not the plan), then the same stop again; at rest at its end
+    t += 0.08
+    tk = ok(loop.tick(t, t), t)
+    assert loop.status == lp.HALTED_STALE and "no new joint state" in loop.reason and not tk.stepped
+    stop = tk.trajectory
+    assert not np.any(stop.velocities[-1]) and np.abs(stop.velocities[D - 1]).max() > 0.0
+    a_lim = loop.planner.tail.a_lim
+    assert np.all(np.abs(stop.accelerations[D:]) <= a_lim + 1e-9)
+    tk2 = ok(loop.tick(t + 0.02, t + 0.02), t + 0.02)
+    np.testing.assert_array_equal(tk2.trajectory.positions, stop.positions[1:])  # the same stop, re-sent
+    # fresh states alone do not resume; a new goal does
+    t += 0.04
+    q, dq, _ = loop.planner.desired(t)
+    loop.on_joint_state(q, dq, t, t)
+    tk = ok(loop.tick(t, t), t)
+    assert loop.status == lp.HALTED_STALE and not tk.stepped and "new goal" in loop.reason
     assert loop.on_goal(np.array([0.5, 0.2, 0.45]), "world") == ""
-    assert loop.will_step(t, t)
-    tk = loop.tick(t, t)
-    q, dq = tk.q, tk.dq
-    assert loop.status == cn.MOVING and tk.stepped
-    # the states stop (stamps age): brake from the last target to rest within the limits
-    dqs, t_last = [dq], t
-    for _ in range(40):
-        t += 0.02
-        tk = loop.tick(t, t)
-        assert tk is not None and tk.stepped == (t - t_last <= 0.05 + 1e-9)
-        dqs.append(tk.dq)
-    assert loop.status == cn.HALTED_STALE and "old by its stamp" in loop.reason
-    assert np.all(np.abs(np.diff(np.array(dqs), axis=0)) / 0.02 <= a_max + 1e-6)
-    np.testing.assert_array_equal(dqs[-1], 0.0)
-    # fresh states alone do not resume; a new goal does. A robot found elsewhere (a restarted
-    # simulator) is held where it is, not sent back to the old target.
-    q_stop = tk.q.copy()
-    q_stop[0] += 0.2
-    loop.on_joint_state(q_stop, np.zeros(7), t, t)
-    tk = loop.tick(t, t)
-    assert loop.status == cn.HALTED_STALE and not tk.stepped and "new goal" in loop.reason
-    np.testing.assert_array_equal(tk.q, q_stop)
-    np.testing.assert_array_equal(tk.dq, 0.0)
+    t += 0.02
+    q, dq, _ = loop.planner.desired(t)
+    loop.on_joint_state(q, dq, t, t)
+    assert ok(loop.tick(t, t), t).stepped and loop.status == lp.MOVING
+    # the robot found 0.2 rad away (tracking lost): the knots restart from the measured state
+    t += 0.02
+    q, dq, _ = loop.planner.desired(t)
+    q_off = q.copy()
+    q_off[0] += 0.2
+    loop.on_joint_state(q_off, dq, t, t)
+    tk = ok(loop.tick(t, t), t)
+    assert tk.reanchored and loop.stats.reanchors == 1
+    assert abs(tk.trajectory.positions[0][0] - q_off[0]) < 0.05
     # an invalid state (missing joint) is stale at once
     loop.on_bad_joint_state("JointState: missing joint(s) panda_joint7", t)
-    loop.tick(t, t)
+    ok(loop.tick(t + 0.02, t + 0.02), t + 0.02)
     assert "missing joint" in loop.reason
+    # disabled: stop and stay idle; goals rejected meanwhile
+    t += 0.04
+    q, dq, _ = loop.planner.desired(t)
+    loop.on_joint_state(q, dq, t, t)
     assert loop.on_goal(np.array([0.45, -0.1, 0.5]), "world") == ""
-    loop.on_joint_state(q_stop, np.zeros(7), t + 0.02, t + 0.02)
-    tk = loop.tick(t + 0.02, t + 0.02)
-    assert loop.status == cn.MOVING and tk.stepped
-    # disabled: brake and stay idle; goals rejected meanwhile
+    assert ok(loop.tick(t, t), t).stepped and loop.status == lp.MOVING
     loop.set_enabled(False)
-    tk = loop.tick(t + 0.02, t + 0.02)
-    assert loop.status == cn.IDLE and not tk.stepped
+    t += 0.02
+    tk = ok(loop.tick(t, t), t)
+    assert loop.status == lp.IDLE and not tk.stepped
     assert "disabled" in loop.on_goal(np.array([0.45, -0.1, 0.5]), "world")
     loop.set_enabled(True)
+    # a restarted robot: its clock starts again; a new grid at the measured state
+    loop.on_joint_state(q0, np.zeros(7), 1.0, t + 0.02)
+    tk = ok(loop.tick(1.0, t + 0.02), 1.0)
+    assert loop.stats.clock_jumps == 1 and tk.trajectory.stamp < 1.0
+    np.testing.assert_allclose(tk.trajectory.positions[0], q0)
 
 
 # ---------------------------------------------------------------- over DDS
@@ -158,7 +151,7 @@ class Graph:
         self.bridge = self.start_bridge()
         self.controller = start_node(
             [*node_command("controller"), "--ros-args", "--params-file",
-             str(REPO / "config" / "controller.yaml"), "-p", "sync:=true", "-p", "use_sim_time:=true"], dom, REPO)
+             str(REPO / "config" / "controller.yaml"), "-p", "sync:=true"], dom, REPO)
         self.diag: list[dict[str, str]] = []
         self.tray: list[np.ndarray] = []
         self.slip: list[float] = []
@@ -288,7 +281,7 @@ def test_killed_bridge_halts_and_restart_resumes(graph: Graph) -> None:
     g.bridge.send_signal(signal.SIGKILL)
     g.bridge.wait(timeout=5)
     d = g.wait_status("halted-stale-state", 10.0, bridge=False)
-    assert "no joint state" in d["reason"], d
+    assert "no joint state" in d["reason"] or "no new joint state" in d["reason"], d
     assert d["level"] == "2"
     g.bridge.stdout.close()  # type: ignore[union-attr]
     g.bridge = g.start_bridge()

@@ -83,6 +83,7 @@ class _Stats:
     tracking_dev: deque[float] = field(default_factory=lambda: deque(maxlen=100))  #: [rad] max |q - q_target|
     reanchors: int = 0
     skipped: int = 0  #: real time: ticks that found their period already sent (the robot clock lagged)
+    clock_jumps: int = 0  #: joint-state stamps that jumped (a restarted robot): a new grid
 
 
 class ControlLoop:
@@ -131,9 +132,15 @@ class ControlLoop:
 
     # ------------------------------------------------------------ inputs
     def on_joint_state(self, q: np.ndarray, dq: np.ndarray, stamp: float, t_recv: float) -> None:
-        """A valid joint state (configured order). A repeated stamp is no news (not fresher)."""
-        if self.latest is not None and stamp == self.latest.stamp and self.bad_state is None:
-            return
+        """A valid joint state (configured order). A repeated stamp is no news (not fresher); a stamp
+        that jumps back (a restarted robot or simulator) or over a second ahead starts a new grid
+        at the measured state."""
+        if self.latest is not None and self.bad_state is None:
+            if stamp == self.latest.stamp:
+                return
+            if stamp < self.latest.stamp or stamp > self.latest.stamp + 1.0:
+                self.started = False
+                self.stats.clock_jumps += 1
         self.latest = _State(np.asarray(q, dtype=np.float64), np.asarray(dq, dtype=np.float64), float(stamp),
                              float(t_recv))
         self.bad_state = None

@@ -16,14 +16,12 @@ from cvmpc_ros.errors import InputError
 from cvmpc_ros.evaluation.metrics import GOAL_TOLERANCE, REST_TOLERANCE, SLIP_LIMIT, EpisodeResult
 from cvmpc_ros.objects import ObjectSpec
 from cvmpc_ros.robot.kinematics import TrayKinematics, tilt_angle
+from sim_bridge.simulator import CLOCK_START
 
-if TYPE_CHECKING:  # the simulator needs MuJoCo; the controller side never imports it
+if TYPE_CHECKING:
     from sim_bridge.simulator import Simulator
 
 
-#: [s] the robot clock at a reset of the simulator (its time 0): a JTC reads a zero stamp as "now",
-#: and the first messages are stamped a period and a half before their tick
-CLOCK_START = 1.0
 
 
 @dataclass(frozen=True)
