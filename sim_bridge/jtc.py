@@ -42,7 +42,7 @@ import numpy as np
 from cvmpc_ros.control.joint_trajectory import JointTrajectory, RawTrajectory, Spline
 from cvmpc_ros.errors import InputError
 
-__all__ = ["ExecutorStats", "JtcConfig", "TrajectoryExecutor", "TrajectoryRejected", "validate"]
+__all__ = ["ExecutorStats", "JtcConfig", "OnClock", "TrajectoryExecutor", "TrajectoryRejected", "validate"]
 
 FLOAT32_EPS = float(np.finfo(np.float32).eps)  #: JTC's tolerance on the last point's velocity
 
@@ -351,3 +351,16 @@ class TrajectoryExecutor:
                 self._last_cmd = (r[-1, 0].copy(), r[-1, 1].copy(), r[-1, 2].copy())
                 self._last_cmd_time = float(ts[-1])
         return out[:, 0], out[:, 1], out[:, 2]
+
+
+class OnClock:
+    """An executor read on another clock: ``update(t)`` asks ``executor`` at ``t + offset`` — the
+    simulator's time 0 is the robot clock's ``offset`` (``CLOCK_START`` plus the simulated time
+    before the last reset), as :meth:`Simulator.follow` expects."""
+
+    def __init__(self, executor: TrajectoryExecutor, offset: float):
+        self.executor = executor
+        self.offset = float(offset)
+
+    def update(self, t: float, q_meas: np.ndarray, dq_meas: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.executor.update(t + self.offset, q_meas, dq_meas)

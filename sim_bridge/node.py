@@ -48,14 +48,10 @@ import sys
 import threading
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cvmpc_ros.nodes.runtime import spin_node
-
-if TYPE_CHECKING:  # MuJoCo is imported only once the node starts (--help stays fast)
-    from sim_bridge.simulator import Executor
 
 HELP = """\
 The MuJoCo simulation of the Panda robot waiter as a ROS 2 node (node name 'sim_bridge'), with
@@ -114,18 +110,6 @@ def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
     return parser.parse_args(remove_ros_args(["sim_bridge", *argv])[1:])
 
 
-class _RobotClock:
-    """A trajectory executor read on the robot clock: simulation time + ``offset`` (CLOCK_START plus the
-    simulation time before the last reset)."""
-
-    def __init__(self, executor: Executor, offset: float):
-        self.jtc = executor
-        self.offset = offset
-
-    def update(self, t: float, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.jtc.update(t + self.offset, q, dq)
-
-
 def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
@@ -151,7 +135,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         to_marker_array,
         to_pose_stamped,
     )
-    from sim_bridge.jtc import JtcConfig, TrajectoryExecutor, TrajectoryRejected
+    from sim_bridge.jtc import JtcConfig, OnClock, TrajectoryExecutor, TrajectoryRejected
     from sim_bridge.markers import GOAL_ID, scene_markers
     from sim_bridge.simulator import CLOCK_START, Simulator, StepResult
     from sim_bridge.tracking import check_mode
@@ -199,7 +183,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 interpolate_from_desired_state=from_desired,
                 allow_nonzero_velocity_at_trajectory_end=nonzero_end, cmd_timeout=cmd_timeout))
             self.t_offset = 0.0  # [s] simulation time before the last reset (the clock never goes back)
-            self.clocked = _RobotClock(self.jtc, CLOCK_START)
+            self.clocked = OnClock(self.jtc, CLOCK_START)
             self.max_catchup = max(1, round(0.1 / self.h))  #: [steps] beyond this the sim clock slows down
             self.marker_every = max(1, round(1.0 / (marker_rate * self.h)))  #: [steps]
             self.marker_periods = max(1, round(self.marker_every / self.sim.substeps))  #: sync: [periods]
@@ -402,8 +386,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         if thread is not None:
             thread.join(timeout=1.0)
 
-    rc = spin_node("sim_bridge", SimBridge, ros_argv, on_exit=stop)
-    return 2 if rc == 1 else rc  # a bad parameter (tracking, object, start): a usage error
+    return spin_node("sim_bridge", SimBridge, ros_argv, on_exit=stop)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -8,19 +8,17 @@ import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from cvmpc_ros.errors import CvmpcError, InputError
 from cvmpc_ros.nodes.conversions import (
     duration_to_sec,
     joint_state_to_arrays,
-    joint_trajectory_to_command,
     pose_stamped_to_arrays,
     sec_to_duration,
     sec_to_time,
     time_to_sec,
     to_joint_state,
-    to_joint_trajectory,
     to_pose_stamped,
 )
 
@@ -93,67 +91,6 @@ def test_joint_state_bad_length_and_nan() -> None:
         joint_state_to_arrays(JointState(name=NAMES, position=[0.0] * 6), NAMES)
     with pytest.raises(InputError, match="non-finite"):
         joint_state_to_arrays(JointState(name=NAMES, position=[0.0] * 6 + [math.nan]), NAMES)
-
-
-def test_joint_trajectory_round_trip(rng: np.random.Generator) -> None:
-    q, dq, ddq = rng.normal(size=(3, 7))
-    msg = to_joint_trajectory(q, dq, ddq, NAMES, stamp=7.5, time_from_start=0.02)
-    assert len(msg.points) == 1
-    assert duration_to_sec(msg.points[0].time_from_start) == pytest.approx(0.02)
-    q2, dq2, ddq2, t = joint_trajectory_to_command(msg, NAMES)
-    np.testing.assert_array_equal(q2, q)
-    np.testing.assert_array_equal(dq2, dq)
-    np.testing.assert_array_equal(ddq2, ddq)
-    assert t == pytest.approx(7.5)
-
-
-def test_joint_trajectory_reorders_and_defaults_zero() -> None:
-    q = np.arange(7.0)
-    msg = JointTrajectory(joint_names=NAMES[::-1],
-                          points=[JointTrajectoryPoint(positions=q[::-1].tolist())])
-    q2, dq2, ddq2, _ = joint_trajectory_to_command(msg, NAMES)
-    np.testing.assert_array_equal(q2, q)
-    np.testing.assert_array_equal(dq2, np.zeros(7))
-    np.testing.assert_array_equal(ddq2, np.zeros(7))
-
-
-def _traj(n_points: int = 1, names: list[str] | None = None, value: float = 0.0) -> JointTrajectory:
-    names = NAMES if names is None else names
-    pt = JointTrajectoryPoint(positions=[value] * len(names), velocities=[0.0] * len(names))
-    return JointTrajectory(joint_names=names, points=[pt] * n_points)
-
-
-@pytest.mark.parametrize("n", [0, 2])
-def test_joint_trajectory_needs_one_point(n: int) -> None:
-    with pytest.raises(InputError, match="exactly one point"):
-        joint_trajectory_to_command(_traj(n), NAMES)
-
-
-def test_joint_trajectory_wrong_joints() -> None:
-    with pytest.raises(InputError, match="panda_joint7"):
-        joint_trajectory_to_command(_traj(names=NAMES[:6]), NAMES)
-    with pytest.raises(InputError, match="elbow"):
-        joint_trajectory_to_command(_traj(names=[*NAMES[:6], "elbow"]), NAMES)
-    with pytest.raises(InputError):
-        joint_trajectory_to_command(_traj(names=[*NAMES[:6], "panda_joint1"]), NAMES)
-
-
-@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
-def test_joint_trajectory_non_finite(value: float) -> None:
-    with pytest.raises(InputError, match="non-finite"):
-        joint_trajectory_to_command(_traj(value=value), NAMES)
-
-
-def test_joint_trajectory_bad_lengths() -> None:
-    msg = _traj()
-    msg.points[0].accelerations = [0.0] * 3
-    with pytest.raises(InputError, match="accelerations"):
-        joint_trajectory_to_command(msg, NAMES)
-
-
-def test_to_joint_trajectory_rejects_nan() -> None:
-    with pytest.raises(InputError):
-        to_joint_trajectory([math.nan] * 7, [0.0] * 7, [0.0] * 7, NAMES)
 
 
 def test_pose_round_trip() -> None:

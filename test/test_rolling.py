@@ -6,6 +6,7 @@ the emulated joint_trajectory_controller (sim_bridge.jtc) and, for the stop, the
 
 from __future__ import annotations
 
+import itertools
 from typing import Any
 
 import numpy as np
@@ -90,7 +91,7 @@ def test_every_message_is_accepted_by_a_stock_jtc(run: tuple[Any, list[Any]]) ->
 def test_consecutive_messages_agree_on_the_committed_knots(run: tuple[Any, list[Any]]) -> None:
     ctl, ticks = run
     D = ctl.spec.rolling.commit_periods
-    for a, b in zip(ticks, ticks[1:], strict=False):
+    for a, b in itertools.pairwise(ticks):
         ta, tb = a.trajectory, b.trajectory
         assert b.k == a.k + 1 and tb.stamp == pytest.approx(ta.stamp + T)
         # b's first D knots are a's knots k+1 .. k+D: bit for bit
@@ -171,7 +172,7 @@ def test_braking_tail_is_exact_at_rest_and_within_its_limits() -> None:
 def test_killed_controller_stops_the_arm_with_the_object_on_the_tray() -> None:
     """Lockstep physics: the controller stops mid-motion; the simulated arm follows the last
     message's plan and tail to rest, the cube slides under 2 mm."""
-    from cvmpc_ros.evaluation.episode import _Clocked
+    from sim_bridge.jtc import OnClock
     from sim_bridge.simulator import Simulator
 
     ctl = make_controller("mpc-friction", "cube")
@@ -182,7 +183,7 @@ def test_killed_controller_stops_the_arm_with_the_object_on_the_tray() -> None:
     ex = TrajectoryExecutor(JtcConfig(joint_names=tuple(ctl.panda.config.joint_names), update_period=H))
     ex.reset(res.q, res.time + CLOCK_START)
     assert loop.on_goal(GOAL, "world") == ""
-    clocked = _Clocked(ex)
+    clocked = OnClock(ex, CLOCK_START)
     speed = 0.0
     for _ in range(40):  # 0.8 s: well into the motion
         t = res.time + CLOCK_START

@@ -24,7 +24,6 @@ import numpy as np
 from cvmpc_ros.errors import InputError
 from cvmpc_ros.robot.config import JointLimits
 
-
 #: [1/s] near a position limit the velocity is at most this times the room left
 APPROACH_GAIN = 5.0
 

@@ -34,16 +34,6 @@ class StepRecord:
     time: float  #: [s] robot time of the period's start (= the message's send time)
 
 
-class _Clocked:
-    """A trajectory executor read on the robot clock (simulation time + CLOCK_START)."""
-
-    def __init__(self, executor: Any):
-        self.executor = executor
-
-    def update(self, t: float, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        return self.executor.update(t + CLOCK_START, q, dq)  # type: ignore[no-any-return]
-
-
 def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, goal: np.ndarray,
                 *, start: str = "center", seed: int = 0, time_limit: float = 8.0,
                 settle_steps: int = 5, keep_trace: bool = False,
@@ -55,7 +45,7 @@ def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, g
     sends one rolling trajectory per period (lockstep: at the period's start) to the emulated
     joint_trajectory_controller, which the simulator follows at 1 kHz — the ROS nodes run the same
     objects."""
-    from sim_bridge.jtc import JtcConfig, TrajectoryExecutor
+    from sim_bridge.jtc import JtcConfig, OnClock, TrajectoryExecutor
 
     kin = TrayKinematics(controller.panda, dtype=torch.float64)
     res = sim.reset(object=obj, start=start, seed=seed)
@@ -71,7 +61,7 @@ def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, g
     why = loop.on_goal(np.asarray(goal, dtype=np.float64), loop.cfg.world_frame)
     if why:
         raise InputError(f"goal {np.asarray(goal).tolist()}: {why}")
-    clocked = _Clocked(executor)
+    clocked = OnClock(executor, CLOCK_START)
     dt = controller.dt
     n_steps = round(time_limit / dt)
     alpha_max = v_max = w_max = slip_max = 0.0

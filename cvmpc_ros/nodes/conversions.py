@@ -37,7 +37,6 @@ __all__ = [
     "duration_to_sec",
     "joint_state_to_arrays",
     "joint_trajectory_msg_to_raw",
-    "joint_trajectory_to_command",
     "pose_stamped_to_arrays",
     "rotation_to_quat_wxyz",
     "sec_to_duration",
@@ -46,7 +45,6 @@ __all__ = [
     "to_accel_stamped",
     "to_diagnostic_array",
     "to_joint_state",
-    "to_joint_trajectory",
     "to_joint_trajectory_msg",
     "to_marker_array",
     "to_pose_stamped",
@@ -157,48 +155,6 @@ def to_joint_state(q: Sequence[float] | np.ndarray, dq: Sequence[float] | np.nda
     if effort is not None:
         msg.effort = _vec(effort, n, "effort").tolist()
     return msg
-
-
-# ---------------------------------------------------------------- JointTrajectory (one point)
-def joint_trajectory_to_command(msg: JointTrajectory, joint_names: Sequence[str]
-                                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """A one-point ``trajectory_msgs/JointTrajectory`` -> (q, dq, ddq, stamp [s]).
-
-    The joints are reordered to ``joint_names``; empty velocities / accelerations mean zeros.
-
-    Raises:
-        InputError: not exactly one point, joint names not the configured set, wrong lengths, or
-            non-finite values.
-    """
-    what = "JointTrajectory"
-    if len(msg.points) != 1:
-        raise InputError(f"{what}: expected exactly one point, got {len(msg.points)}")
-    if sorted(msg.joint_names) != sorted(joint_names):
-        extra = sorted(set(msg.joint_names) - set(joint_names))
-        missing = sorted(set(joint_names) - set(msg.joint_names))
-        raise InputError(f"{what}: joint names do not match the configured joints "
-                         f"(missing {missing}, unexpected {extra})")
-    idx = _index(msg.joint_names, joint_names, what)
-    n = len(msg.joint_names)
-    p = msg.points[0]
-    q = _pick(p.positions, idx, n, "positions", what)
-    dq = np.zeros(n) if len(p.velocities) == 0 else _pick(p.velocities, idx, n, "velocities", what)
-    ddq = np.zeros(n) if len(p.accelerations) == 0 else _pick(p.accelerations, idx, n, "accelerations", what)
-    return q, dq, ddq, time_to_sec(msg.header.stamp)
-
-
-def to_joint_trajectory(q: Sequence[float] | np.ndarray, dq: Sequence[float] | np.ndarray,
-                        ddq: Sequence[float] | np.ndarray, joint_names: Sequence[str],
-                        stamp: float | Time = 0.0, time_from_start: float = 0.0) -> JointTrajectory:
-    """(q, dq, ddq) -> a one-point ``trajectory_msgs/JointTrajectory`` stamped ``stamp``."""
-    n = len(joint_names)
-    pt = JointTrajectoryPoint(
-        positions=_vec(q, n, "q").tolist(),
-        velocities=_vec(dq, n, "dq").tolist(),
-        accelerations=_vec(ddq, n, "ddq").tolist(),
-        time_from_start=sec_to_duration(time_from_start),
-    )
-    return JointTrajectory(header=_header(stamp), joint_names=list(joint_names), points=[pt])
 
 
 # ---------------------------------------------------------------- JointTrajectory (rolling, JTC)

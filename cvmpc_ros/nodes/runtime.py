@@ -19,7 +19,8 @@ def spin_node(name: str, make_node: Callable[[], Any], ros_argv: list[str],
     only what the loop allocates, instead of pausing a 50 Hz loop for milliseconds.
 
     A :class:`CvmpcError` (bad parameter, unknown object, ...) while building or spinning is one
-    line on stderr, prefixed with ``name``, and exit code 1. ``on_exit(node)`` runs before the node
+    line on stderr, prefixed with ``name``, and exit code 2 (as every bad input of the ``cvmpc``
+    tools). ``on_exit(node)`` runs before the node
     is destroyed (e.g. the recorder closes its open bag); the context is always shut down.
     """
     import rclpy
@@ -36,7 +37,7 @@ def spin_node(name: str, make_node: Callable[[], Any], ros_argv: list[str],
         pass
     except CvmpcError as exc:
         print(f"{name}: {exc}", file=sys.stderr)
-        return 1
+        return 2
     finally:
         if node is not None:
             if on_exit is not None:
