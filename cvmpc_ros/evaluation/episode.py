@@ -1,10 +1,14 @@
 """One episode: a controller drives the lockstep simulator to a goal through the robot's command
-path (rolling trajectories into an emulated joint_trajectory_controller); ground truth judges it."""
+path (rolling trajectories into an emulated joint_trajectory_controller); ground truth judges it.
+
+The parts are shared with :func:`cvmpc_ros.evaluation.sequence.run_goal_sequence` (several goals
+after one reset): :class:`LockstepRun` (one reset, then one control period of controller, executor
+and simulator per call) and :class:`GoalJudge` (one goal's metrics and end)."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -22,8 +26,6 @@ if TYPE_CHECKING:
     from sim_bridge.simulator import Simulator
 
 
-
-
 @dataclass(frozen=True)
 class StepRecord:
     """What one control period did (for recorders): the message sent and the state it led to."""
@@ -34,6 +36,125 @@ class StepRecord:
     time: float  #: [s] robot time of the period's start (= the message's send time)
 
 
+class _Clocked:
+    """A trajectory executor read on the robot clock (simulation time + CLOCK_START)."""
+
+    def __init__(self, executor: Any):
+        self.executor = executor
+
+    def update(self, t: float, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        return self.executor.update(t + CLOCK_START, q, dq)  # type: ignore[no-any-return]
+
+
+class LockstepRun:
+    """The robot's command path in lockstep after one simulator reset: the controller's
+    :class:`~cvmpc_ros.control.loop.ControlLoop` sends one rolling trajectory per period (at the
+    period's start) to the emulated joint_trajectory_controller, which the simulator follows at
+    1 kHz — the ROS nodes run the same objects.
+
+    ``seed`` is recorded by the simulator and seeds the optimizer's noise at the reset and at
+    every new goal (the loop's ``goal_seed``)."""
+
+    def __init__(self, controller: WaiterController, sim: Simulator, obj: ObjectSpec, *, start: str = "center",
+                 seed: int = 0):
+        from sim_bridge.jtc import JtcConfig, TrajectoryExecutor
+
+        self.controller, self.sim = controller, sim
+        self.kin = TrayKinematics(controller.panda, dtype=torch.float64)
+        self.res = sim.reset(object=obj, start=start, seed=seed)  #: the simulator's newest StepResult
+        controller.reset(self.res.q)
+        controller.mppi.reset(seed=seed)
+        self.loop = ControlLoop(controller, controller.planner(),
+                                LoopConfig(sync=True, goal_tolerance=GOAL_TOLERANCE, rest_tolerance=REST_TOLERANCE))
+        self.loop.goal_seed = seed
+        self.executor = TrajectoryExecutor(JtcConfig(joint_names=tuple(controller.panda.config.joint_names),
+                                                     update_period=sim.physics.timestep))
+        self.executor.reset(self.res.q, self.res.time + CLOCK_START)
+        self._clocked = _Clocked(self.executor)
+
+    def set_goal(self, goal: np.ndarray) -> None:
+        """Hand the controller loop a goal (active from the next period); InputError if it rejects it."""
+        why = self.loop.on_goal(np.asarray(goal, dtype=np.float64), self.loop.cfg.world_frame)
+        if why:
+            raise InputError(f"goal {np.asarray(goal).tolist()}: {why}")
+
+    def period(self) -> tuple[Tick | None, float]:
+        """One control period: the loop's message (None: nothing sent) and its send time [s] (robot
+        clock); :attr:`res` is the state at the period's end."""
+        loop, t = self.loop, self.res.time + CLOCK_START
+        loop.on_joint_state(self.res.q, self.res.dq, t, t)
+        tk = loop.tick(t, t)
+        if tk is not None:
+            self.executor.receive(tk.trajectory, now=t)
+            loop.published(t)
+        self.res = self.sim.follow(self._clocked, self.sim.substeps)
+        return tk, t
+
+
+@dataclass
+class GoalJudge:
+    """One goal's ground-truth judgement, period by period (:meth:`observe`), as in the paper:
+    reached = the tray within GOAL_TOLERANCE of the goal and at rest for ``settle_steps`` periods;
+    failures: the slip (measured by the caller) > SLIP_LIMIT, tipped, fallen; else a timeout."""
+
+    goal: Any  #: (3,) [m]
+    settle_steps: int = 5
+    keep_trace: bool = False
+    t_start: float = 0.0  #: [s] simulation time of the goal's start (times are reported from it)
+    alpha_max: float = 0.0
+    v_max: float = 0.0
+    w_max: float = 0.0
+    slip_max: float = 0.0
+    reached_at: float | None = None
+    at_rest: int = 0
+    failure: str = "timeout"
+    step_ms: list[float] = field(default_factory=list)
+    trace: dict[str, list[float]] = field(
+        default_factory=lambda: {"t": [], "tilt_deg": [], "speed": [], "slip_mm": [], "dist": []})
+
+    def observe(self, kin: TrayKinematics, res: Any, tk: Tick | None, slip: float) -> bool:
+        """A period that ended in state ``res`` after message ``tk``; ``slip`` [m] is this goal's
+        slip at its end. Whether the goal is over (reached or failed)."""
+        if tk is not None and tk.stepped:
+            self.step_ms.append(tk.step_ms)
+        st = kin(torch.from_numpy(res.q), torch.from_numpy(res.dq), torch.from_numpy(res.ddq_cmd))
+        v = float(torch.linalg.vector_norm(st.v))
+        w = float(torch.linalg.vector_norm(st.w))
+        tilt = float(np.degrees(float(tilt_angle(st.R))))
+        dist = float(np.linalg.norm(st.p.numpy() - self.goal))
+        self.alpha_max, self.v_max, self.w_max = max(self.alpha_max, tilt), max(self.v_max, v), max(self.w_max, w)
+        self.slip_max = max(self.slip_max, slip)
+        if self.keep_trace:
+            for key, x in (("t", res.time - self.t_start), ("tilt_deg", tilt), ("speed", v),
+                           ("slip_mm", slip * 1e3), ("dist", dist)):
+                self.trace[key].append(x)
+        if res.fallen or res.tipped or slip > SLIP_LIMIT:
+            self.failure = "fallen" if res.fallen else "tipped" if res.tipped else "slip"
+            return True
+        if dist < GOAL_TOLERANCE and np.hypot(v, w) < REST_TOLERANCE:
+            self.at_rest += 1
+            if self.reached_at is None:
+                self.reached_at = res.time - self.t_start
+            if self.at_rest >= self.settle_steps:
+                self.failure = ""
+                return True
+        else:
+            self.at_rest = 0
+            self.reached_at = None
+        return False
+
+    def result(self, time_limit: float) -> EpisodeResult:
+        reached = self.failure == ""
+        return EpisodeResult(
+            goal=[float(x) for x in self.goal], success=reached and self.slip_max < SLIP_LIMIT, reached=reached,
+            slip_m=self.slip_max,
+            time_s=self.reached_at if reached and self.reached_at is not None else time_limit,
+            alpha_max_deg=self.alpha_max, v_max=self.v_max, omega_max=self.w_max, failure=self.failure,
+            step_ms=float(np.median(self.step_ms)) if self.step_ms else 0.0,
+            trace=self.trace if self.keep_trace else {},
+        )
+
+
 def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, goal: np.ndarray,
                 *, start: str = "center", seed: int = 0, time_limit: float = 8.0,
                 settle_steps: int = 5, keep_trace: bool = False,
@@ -41,75 +162,15 @@ def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, g
     """Run until the goal is reached (at rest, for ``settle_steps`` control periods), the object
     slips > 2 cm / tips / falls, or ``time_limit`` [s] passes. ``on_step`` sees every period.
 
-    The command path is the robot's: the controller's :class:`~cvmpc_ros.control.loop.ControlLoop`
-    sends one rolling trajectory per period (lockstep: at the period's start) to the emulated
-    joint_trajectory_controller, which the simulator follows at 1 kHz — the ROS nodes run the same
-    objects."""
-    from sim_bridge.jtc import JtcConfig, OnClock, TrajectoryExecutor
-
-    kin = TrayKinematics(controller.panda, dtype=torch.float64)
-    res = sim.reset(object=obj, start=start, seed=seed)
-    controller.reset(res.q)
-    controller.mppi.reset(seed=seed)
-    planner = controller.planner()
-    loop = ControlLoop(controller, planner, LoopConfig(sync=True, goal_tolerance=GOAL_TOLERANCE,
-                                                       rest_tolerance=REST_TOLERANCE))
-    loop.goal_seed = seed
-    executor = TrajectoryExecutor(JtcConfig(joint_names=tuple(controller.panda.config.joint_names),
-                                            update_period=sim.physics.timestep))
-    executor.reset(res.q, res.time + CLOCK_START)
-    why = loop.on_goal(np.asarray(goal, dtype=np.float64), loop.cfg.world_frame)
-    if why:
-        raise InputError(f"goal {np.asarray(goal).tolist()}: {why}")
-    clocked = OnClock(executor, CLOCK_START)
-    dt = controller.dt
-    n_steps = round(time_limit / dt)
-    alpha_max = v_max = w_max = slip_max = 0.0
-    reached_at: float | None = None
-    at_rest = 0
-    failure = "timeout"
-    step_ms: list[float] = []
-    trace: dict[str, list[float]] = {"t": [], "tilt_deg": [], "speed": [], "slip_mm": [], "dist": []}
-    for k in range(n_steps):
-        t = res.time + CLOCK_START
-        loop.on_joint_state(res.q, res.dq, t, t)
-        tk = loop.tick(t, t)
-        if tk is not None:
-            executor.receive(tk.trajectory, now=t)
-            loop.published(t)
-            if tk.stepped:
-                step_ms.append(tk.step_ms)
-        res = sim.follow(clocked, sim.substeps)
+    The command path is the robot's (:class:`LockstepRun`); the slip is the simulator's, since
+    the reset."""
+    run = LockstepRun(controller, sim, obj, start=start, seed=seed)
+    run.set_goal(goal)
+    judge = GoalJudge(goal, settle_steps=settle_steps, keep_trace=keep_trace)
+    for k in range(round(time_limit / controller.dt)):
+        tk, t = run.period()
         if on_step is not None:
-            on_step(StepRecord(index=k, tick=tk, result=res, time=t))
-        st = kin(torch.from_numpy(res.q), torch.from_numpy(res.dq), torch.from_numpy(res.ddq_cmd))
-        v = float(torch.linalg.vector_norm(st.v))
-        w = float(torch.linalg.vector_norm(st.w))
-        tilt = float(np.degrees(float(tilt_angle(st.R))))
-        dist = float(np.linalg.norm(st.p.numpy() - goal))
-        alpha_max, v_max, w_max = max(alpha_max, tilt), max(v_max, v), max(w_max, w)
-        slip_max = max(slip_max, res.slip)
-        if keep_trace:
-            for key, x in (("t", res.time), ("tilt_deg", tilt), ("speed", v), ("slip_mm", res.slip * 1e3),
-                           ("dist", dist)):
-                trace[key].append(x)
-        if res.fallen or res.tipped or res.slip > SLIP_LIMIT:
-            failure = "fallen" if res.fallen else "tipped" if res.tipped else "slip"
+            on_step(StepRecord(index=k, tick=tk, result=run.res, time=t))
+        if judge.observe(run.kin, run.res, tk, run.res.slip):
             break
-        if dist < GOAL_TOLERANCE and np.hypot(v, w) < REST_TOLERANCE:
-            at_rest += 1
-            if reached_at is None:
-                reached_at = res.time
-            if at_rest >= settle_steps:
-                failure = ""
-                break
-        else:
-            at_rest = 0
-            reached_at = None
-    reached = failure == ""
-    return EpisodeResult(
-        goal=[float(x) for x in goal], success=reached and slip_max < SLIP_LIMIT, reached=reached,
-        slip_m=slip_max, time_s=reached_at if reached and reached_at is not None else time_limit,
-        alpha_max_deg=alpha_max, v_max=v_max, omega_max=w_max, failure=failure,
-        step_ms=float(np.median(step_ms)) if step_ms else 0.0, trace=trace if keep_trace else {},
-    )
+    return judge.result(time_limit)
