@@ -31,6 +31,7 @@ CONSOLE_SCRIPTS = [
     "recorder = cvmpc_ros.nodes.recorder_node:main",
     "replay = cvmpc_ros.nodes.replay_node:main",
     "demonstrator = cvmpc_ros.nodes.demonstrator_node:main",
+    "command_relay = cvmpc_ros.nodes.relay_node:main",
 ]
 
 setup(

@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 #: What ``ros2 run cvmpc_ros <executable>`` can launch (later issues extend this list).
-EXECUTABLES = ["cvmpc", "sim_bridge", "controller", "demonstrator", "recorder", "replay"]
+EXECUTABLES = ["cvmpc", "sim_bridge", "controller", "demonstrator", "recorder", "replay", "command_relay"]
 
 
 def _copy_source(dst: Path) -> None:

@@ -20,6 +20,7 @@ NODE_MODULES = {
     "recorder": "cvmpc_ros.nodes.recorder_node",
     "replay": "cvmpc_ros.nodes.replay_node",
     "demonstrator": "cvmpc_ros.nodes.demonstrator_node",
+    "command_relay": "cvmpc_ros.nodes.relay_node",
 }
 
 
