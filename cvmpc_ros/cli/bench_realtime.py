@@ -16,29 +16,46 @@ from cvmpc_ros.nodes.realtime_bench import PERIOD_LIMIT_MS  # no rclpy at import
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "bench-realtime",
-        help="real-time 50 Hz loop of sim_bridge + controller over DDS: command period statistics",
+        help="real-time sim_bridge + controller over DDS, goal by goal against the lockstep reference",
         description=(
             "Run sim_bridge (real time) and the controller node as subprocesses on a private ROS "
-            "domain, send a far goal every --goal-every seconds for --seconds, and report the "
-            "median / p95 / max period between joint_command arrivals in this process and the "
-            f"share of periods above {PERIOD_LIMIT_MS:g} ms (target: p95 <= {PERIOD_LIMIT_MS:g} ms)."
+            "domain (with --relay, command_relay between them: the network's delays and losses), "
+            "send --goals goals drawn uniformly in the workspace box from --seed (the first at least "
+            "the box's min_distance from the start, each next one that far from the previous goal), "
+            "each when the previous one is reached (the controller's status 'reached' and the measured "
+            "tray at rest at the goal for --settle-steps periods), halted or --goal-timeout seconds "
+            "old. Per goal: reached, time and the object's slip during the goal, beside the same goals "
+            "run in lockstep in this process (run_goal_sequence) and the difference; the median / p95 "
+            "/ max period between the controller's joint_command messages arriving in this process "
+            f"(target: p95 <= {PERIOD_LIMIT_MS:g} ms), the controller's step times, the bridge's "
+            "JTC counters and the CPU shares."
         ),
     )
-    p.add_argument("--seconds", type=float, default=60.0, help="measured duration [s] (default 60)")
-    p.add_argument("--goal-every", type=float, default=4.0, help="a new far goal every this many seconds")
+    p.add_argument("--goals", type=int, default=10, help="number of goals (default 10)")
+    p.add_argument("--seed", type=int, default=0, help="goal sequence seed (also the relay's delays)")
+    p.add_argument("--goal-timeout", type=float, default=10.0,
+                   help="[s] the next goal after this long at the latest (also the lockstep time limit per goal)")
+    p.add_argument("--settle-steps", type=int, default=5,
+                   help="control periods at rest at the goal that count as reached (as cvmpc eval: 5)")
     p.add_argument("--controller", default="mpc-friction", help="controller name (default mpc-friction)")
     p.add_argument("--object", default="cube", help="object name (default cube)")
+    p.add_argument("--relay", action="store_true",
+                   help="start command_relay between controller and bridge (the controller's joint_command "
+                        "remapped to joint_command_in)")
+    p.add_argument("--relay-delay", type=float, default=0.008,
+                   help="[s] with --relay: the largest random delay of a message (default 0.008)")
+    p.add_argument("--relay-drop", type=int, default=5,
+                   help="with --relay: drop every n-th message, 0 = none (default 5)")
+    p.add_argument("--no-lockstep", action="store_true", help="skip the lockstep reference")
     p.add_argument("--torch-threads", type=int, default=1, help="the controller's torch threads")
     p.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: from the process id)")
-    p.add_argument("--seed", type=int, default=0, help="goal sequence seed")
     p.add_argument("--startup-timeout", type=float, default=90.0, help="[s] wait for the first command")
     p.add_argument("--pin", choices=("auto", "off"), default="auto",
                    help="auto (default, with >= 2 CPUs): the controller gets the last CPU to itself, "
-                        "sim_bridge and this process share the others — as on a robot PC, where the "
-                        "robot's own controller is another computer; off: the scheduler decides")
+                        "sim_bridge, command_relay and this process share the others — as on a robot PC, "
+                        "where the robot's own controller is another computer; off: the scheduler decides")
     p.add_argument("--json", type=Path, default=None, help="write the figures here")
     p.set_defaults(func=run)
-
 
 
 def run(args: argparse.Namespace) -> int:
