@@ -9,7 +9,10 @@ tolerance for ``settle_steps`` periods, the judgement of the lockstep evaluation
 out. Per goal it reports reached or not, the time, and the object's largest slip on the tray during
 the goal (from ``/sim/object_pose``, measured from its pose at the goal's start), beside the same
 figures of :func:`~cvmpc_ros.evaluation.sequence.run_goal_sequence` on the same goals (run in this
-process after the nodes stopped). It also times every command arriving in this process (the
+process after the nodes stopped). The slips should agree; the times only roughly: the controller's
+approach to a goal is sensitive to the period the goal starts in (in lockstep, starting the next goal
+one period later moved its time from 4.3 s to the 10 s limit), and a real-time goal starts within a
+period or so of the lockstep one. It also times every command arriving in this process (the
 median / p95 / max period; target p95 <= 22 ms), and reports the controller's step times, the
 bridge's JTC counters and the CPU time each process used.
 """
@@ -497,20 +500,25 @@ def print_report(r: dict[str, Any]) -> None:
     lock = r["reached_lockstep"] is not None
     print("per goal (real time | lockstep reference; time: tray at the goal at rest, from the goal's start; "
           "slip: the object's largest distance on the tray from where it was at the goal's start):")
-    print("   #  goal [m]                  | real time: outcome   time [s]  slip [mm]"
-          + (" | lockstep: outcome  time [s]  slip [mm] | diff: time [s]  slip [mm]" if lock else ""))
+    head = f"{'#':>4}  {'goal [m]':26s}| {'real time':>12s} {'time [s]':>8s} {'slip [mm]':>9s} "
+    if lock:
+        head += f"| {'lockstep':>12s} {'time [s]':>8s} {'slip [mm]':>9s} | {'diff [s]':>8s} {'[mm]':>7s}"
+    print(head)
     for i, e in enumerate(r["goals"]):
         rt = e["realtime"]
-        g = ", ".join(f"{x:.3f}" for x in e["goal"])
-        line = f"  {i + 1:2d}  [{g}]  | {rt['outcome']:>18s}  {_f(rt['time_s'], '8.2f')}  {rt['slip_mm']:9.2f}"
+        g = "[" + ", ".join(f"{x:6.3f}" for x in e["goal"]) + "]"
+        line = f"{i + 1:4d}  {g:26s}| {rt['outcome']:>12s} {_f(rt['time_s'], '8.2f'):>8s} {rt['slip_mm']:9.2f} "
         if lock:
             ls, df = e["lockstep"], e["difference"]
-            line += (f" | {ls['failure'] or 'reached':>17s}  {_f(ls['time_s'] if ls['reached'] else None, '8.2f')}"
-                     f"  {ls['slip_mm']:9.2f} | {_f(df['time_s'], '+14.2f')}  {df['slip_mm']:+9.2f}")
+            line += (f"| {ls['failure'] or 'reached':>12s} {_f(ls['time_s'] if ls['reached'] else None, '8.2f'):>8s} "
+                     f"{ls['slip_mm']:9.2f} | {_f(df['time_s'], '+8.2f'):>8s} {df['slip_mm']:+7.2f}")
         print(line)
     print(f"  reached: {r['reached_realtime']}/{len(r['goals'])} in real time"
           + (f", {r['reached_lockstep']}/{len(r['goals'])} in lockstep" if lock else "")
           + f"; largest slip since the reset {r['max_slip_since_reset_mm']:.2f} mm")
+    if lock:
+        print("  (the time to a goal hangs on the period the goal starts in — the approach's last centimetres are "
+              "slow — so real-time times match the lockstep ones only roughly; the slips should agree)")
     s, cb = r["periods"], r["periods_by_callback"]
     ok = s["p95_ms"] <= PERIOD_LIMIT_MS
     print(f"controller's joint_command periods over {r['seconds']:.1f} s ({s['n_periods']} periods, "
