@@ -7,7 +7,8 @@ A thin declaration for ROS 2 installs (``launch`` / ``launch_ros`` are not insta
 development venv): both nodes read ``config/sim_bridge.yaml`` and ``config/controller.yaml`` from
 the package share directory, exactly the files the tests use, and the launch arguments override
 the controller name, the object (the simulated one and the one the controller believes) and the
-lockstep mode of both. The controller runs on the bridge's simulation clock (``use_sim_time``).
+lockstep mode of both. The controller times everything by the joint states' stamps (the bridge's
+simulation clock); ``use_sim_time`` only puts its log times on that clock too.
 Then publish a goal, e.g. ``ros2 topic pub --once /goal_pose geometry_msgs/PoseStamped
 "{header: {frame_id: world}, pose: {position: {x: 0.45, y: 0.25, z: 0.5}}}"``.
 """

@@ -166,6 +166,7 @@ class ExecutorStats:
     replaced: int = 0
     timeouts: int = 0  #: cmd_timeout expiries (the measured position was held)
     last_rejection: str = ""  #: reason of the last rejection
+    ignored: int = 0  #: valid trajectories from before ``not_before`` (a simulator's reset)
 
 
 def _hold(q: np.ndarray) -> JointTrajectory:
@@ -230,9 +231,13 @@ class TrajectoryExecutor:
         self._activate(q, np.zeros(self.nq))
         self.update(t, q, np.zeros(self.nq))
 
-    def receive(self, raw: RawTrajectory | JointTrajectory, now: float) -> None:
+    def receive(self, raw: RawTrajectory | JointTrajectory, now: float, not_before: float | None = None) -> bool:
         """Validate at ``now`` and keep as the new trajectory, taken at the next update (JTC replaces
         the running one on arrival).
+
+        ``not_before`` (not a JTC rule; a simulator's reset): a valid stamped trajectory whose first
+        point lies before it was computed for the robot before it was moved, and is ignored
+        (counted in ``stats.ignored``; returns False).
 
         Raises:
             TrajectoryRejected: JTC would drop it; nothing changes but ``stats``.
@@ -245,11 +250,15 @@ class TrajectoryExecutor:
             self.stats.rejected += 1
             self.stats.last_rejection = e.reason
             raise
+        if not_before is not None and traj.stamp != 0.0 and traj.stamp + float(traj.times[0]) < not_before:
+            self.stats.ignored += 1
+            return False
         self.stats.received += 1
         if self._pending is not None and self._pending.received:
             self.stats.replaced += 1
         self._pending = _Active(traj, received=True)
         self._holding = False
+        return True
 
     # ------------------------------------------------------------ updates
     def _vec(self, v: np.ndarray, name: str) -> np.ndarray:

@@ -101,6 +101,10 @@ def rejection_kind(reason: str) -> str:
     return _NUMBER.sub("#", reason)
 
 
+#: [s] the simulated clock's jump at ~/reset (see SimBridge._reset)
+RESET_GAP = 0.1
+
+
 def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
     from rclpy.utilities import remove_ros_args
 
@@ -182,6 +186,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 joint_names=tuple(self.names), update_period=self.h,
                 interpolate_from_desired_state=from_desired,
                 allow_nonzero_velocity_at_trajectory_end=nonzero_end, cmd_timeout=cmd_timeout))
+            self.reset_at = CLOCK_START  #: [s] robot clock of the last reset
             self.t_offset = 0.0  # [s] simulation time before the last reset (the clock never goes back)
             self.clocked = OnClock(self.jtc, CLOCK_START)
             self.max_catchup = max(1, round(0.1 / self.h))  #: [steps] beyond this the sim clock slows down
@@ -236,7 +241,11 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             return time.monotonic()
 
         def _reset(self) -> StepResult:
-            self.t_offset += self.sim.time
+            # the clock jumps RESET_GAP ahead across a reset: the first state after it carries a new
+            # stamp, and a message still in flight from before it (its first point more than half the
+            # gap before the reset) is told apart and dropped — the robot was moved under it
+            self.t_offset += self.sim.time + (RESET_GAP if self.sim.time > 0.0 else 0.0)
+            self.reset_at = CLOCK_START + self.t_offset
             res = self.sim.reset(start=self.start)
             self.clocked.offset = CLOCK_START + self.t_offset
             self.jtc.reset(res.q, self.now())  # holding the start, nothing pending
@@ -269,7 +278,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 st = self.jtc.stats
                 values = {"mode": "sync" if self.sync else "real-time", "tracking": self.sim.tracking,
                           "received": st.received, "rejected": st.rejected, "replaced": st.replaced,
-                          "timeouts": st.timeouts, "last_rejection": st.last_rejection,
+                          "timeouts": st.timeouts, "ignored_before_reset": st.ignored,
+                          "last_rejection": st.last_rejection,
                           "holding": self.jtc.holding, "lag_ms": self.lag_steps * self.h * 1e3,
                           "sim_time": f"{self.now():.3f}"}
                 stamp = sec_to_time(self.now())
@@ -281,10 +291,14 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         def on_command(self, msg: JointTrajectory) -> None:
             raw = joint_trajectory_msg_to_raw(msg)
             with self.lock:
-                try:
-                    self.jtc.receive(raw, now=self.now())  # taken at the next update (JTC)
+                try:  # taken at the next update (JTC)
+                    taken = self.jtc.receive(raw, now=self.now(), not_before=self.reset_at - RESET_GAP / 2)
                 except TrajectoryRejected as exc:
                     self._log_rejection(exc.reason)
+                    return
+                if not taken:
+                    self.get_logger().info("joint_command computed before the last ~/reset: ignored",
+                                           throttle_duration_sec=1.0)
                     return
                 if self.sync:
                     self.idle = False

@@ -34,7 +34,7 @@ STATUSES = (IDLE, MOVING, REACHED, HALTED_STALE, HALTED_LIMIT, REJECTED_GOAL)
 @dataclass(frozen=True)
 class LoopConfig:
     stale_timeout: float = 0.05  #: [s] real time: steady time without a joint state of a new stamp: stale
-    receive_timeout: float = 0.25  #: [s] sync: steady time without an answer to a command: stale
+    receive_timeout: float = 1.0  #: [s] sync: steady time without an answer to a command: stale
     sync: bool = False  #: lockstep: a step per new joint state
     world_frame: str = "world"
     goal_tolerance: float = 0.02  #: [m] reached: commanded tray within this of the goal
@@ -136,7 +136,7 @@ class ControlLoop:
         that jumps back (a restarted robot or simulator) or over a second ahead starts a new grid
         at the measured state."""
         if self.latest is not None and self.bad_state is None:
-            if stamp == self.latest.stamp:
+            if stamp == self.latest.stamp and np.array_equal(q, self.latest.q):
                 return
             if stamp < self.latest.stamp or stamp > self.latest.stamp + 1.0:
                 self.started = False
@@ -194,8 +194,11 @@ class ControlLoop:
 
     # ------------------------------------------------------------ staleness
     def robot_time(self, t_steady: float) -> float:
-        """[s] the robot's clock now: the newest state's stamp plus the steady time since it came."""
+        """[s] the robot's clock now: the newest state's stamp plus the steady time since it came
+        (sync: the stamp itself — the simulation waits for the answer)."""
         assert self.latest is not None
+        if self.cfg.sync:
+            return self.latest.stamp
         return self.latest.stamp + max(0.0, t_steady - self.latest.t_recv)
 
     def stale_reason(self, t_steady: float) -> str:

@@ -84,7 +84,7 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/controller.yaml):
   rate               [Hz] control rate, must match the controller's period (default 50)
   sync               one message per joint state with a new stamp instead of a timer (default false)
   stale_timeout      [s] real time: no joint state of a new stamp for this long is stale (default 0.05)
-  receive_timeout    [s] sync: no answer to a command for this long is stale (default 0.25)
+  receive_timeout    [s] sync: no answer to a command for this long is stale (default 1.0)
   stamp              'robot': header.stamp on the robot clock (default; a late message changes
                      nothing) | 'zero': start on arrival (points re-timed from the send time)
   world_frame        frame goals must be in (default 'world')
@@ -136,7 +136,7 @@ class ControllerNode(Node):  # type: ignore[misc]
         rate = float(p("rate", 50.0, "[Hz] control rate"))
         sync = bool(p("sync", False, "one message per joint state with a new stamp (lockstep)"))
         stale = float(p("stale_timeout", 0.05, "[s] real time: no new joint state for this long: stale"))
-        recv = float(p("receive_timeout", 0.25, "[s] sync: no answer to a command for this long: stale"))
+        recv = float(p("receive_timeout", 1.0, "[s] sync: no answer to a command for this long: stale"))
         self.stamp_mode = str(p("stamp", "robot", "'robot' (robot-clock stamps) or 'zero' (start on arrival)"))
         self.world_frame = str(p("world_frame", "world", "frame goals must be in"))
         device = str(p("device", "cpu", "torch device"))
