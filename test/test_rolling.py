@@ -199,3 +199,36 @@ def test_killed_controller_stops_the_arm_with_the_object_on_the_tray() -> None:
         res = sim.follow(clocked, sim.substeps)
     assert float(np.abs(res.dq).max()) < 1e-3
     assert res.slip < 0.002, f"slip {res.slip * 1e3:.2f} mm (before the stop {slip_before * 1e3:.2f} mm)"
+
+
+def test_late_and_early_ticks_send_the_same_messages() -> None:
+    """Real-time ticks that come a period late, or twice in one period, send exactly the messages of
+    an on-time schedule (a late tick sends the period it missed; an early one sends nothing)."""
+    from cvmpc_ros.control.loop import ControlLoop, LoopConfig
+
+    def run(times: list[float]) -> list[Any]:
+        ctl = make_controller("mpc-goal", "cube")
+        q0 = ctl.panda.config.home_q("center")
+        ctl.reset(q0)
+        loop = ControlLoop(ctl, ctl.planner(), LoopConfig(sync=False, stale_timeout=1.0))
+        assert loop.on_goal(GOAL, "world") == ""
+        out = []
+        for t in times:  # joint states at 500 Hz: the newest one at or before the tick
+            ts = CLOCK_START + 0.002 * np.floor((t - CLOCK_START) / 0.002 + 1e-9)
+            q, dq = (q0, np.zeros(7)) if loop.planner.last is None else loop.planner.desired(ts)[:2]
+            loop.on_joint_state(q, dq, ts, ts)
+            tk = loop.tick(loop.robot_time(t), t)
+            if tk is not None:
+                out.append(tk)
+        return out
+
+    regular = [CLOCK_START + i * T for i in range(20)]
+    # tick 8 fires 24 ms late (past the nominal time of tick 9, which follows at once); tick 12
+    # fires twice in its period
+    jittered = [*regular[:8], regular[8] + 1.2 * T, regular[8] + 1.25 * T, *regular[10:13], regular[12] + 0.4 * T,
+                *regular[13:]]
+    a, b = run(regular), run(jittered)
+    assert [x.k for x in a] == [x.k for x in b] == list(range(1, 21))
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x.trajectory.positions, y.trajectory.positions)
+        assert x.trajectory.stamp == y.trajectory.stamp

@@ -87,16 +87,20 @@ def bench_mpc_steps(device: str, steps: int) -> dict[str, Any]:
         q = ctrl.panda.config.home_q("center")
         ctrl.reset(q)
         ctrl.set_goal(np.array([0.45, 0.3, 0.5]))
-        dq = np.zeros(7)
-        ts = []
-        for k in range(steps + 10):
-            r = ctrl.step(q, dq)
-            q, dq = r.command.q, r.command.dq
-            if k >= 10:
-                ts.append(r.step_ms)
+        planner = ctrl.planner()
+        planner.reset(q, 1.0)
+        ts, ticks = [], []
+        for k in range(1, steps + 11):
+            t0 = time.perf_counter()
+            plan = planner.plan(k, step=True)  # the whole period: the MPC step, its plan, the braking tail
+            tick = (time.perf_counter() - t0) * 1e3
+            if k > 10:
+                ts.append(plan.step.step_ms)  # type: ignore[union-attr]
+                ticks.append(tick)
         out[name] = {"median_ms": float(np.median(ts)), "p95_ms": float(np.percentile(ts, 95)),
+                     "tick_median_ms": float(np.median(ticks)), "tick_p95_ms": float(np.percentile(ticks, 95)),
                      "N": ctrl.spec.mppi.num_particles, "H": ctrl.spec.mppi.horizon, "device": device,
-                     "budget_share": float(np.median(ts)) / BUDGET_MS, "threads": torch.get_num_threads()}
+                     "budget_share": float(np.median(ticks)) / BUDGET_MS, "threads": torch.get_num_threads()}
     return out
 
 
@@ -196,7 +200,9 @@ def run(args: argparse.Namespace) -> int:
         res["mpc_step"] = ms
         for name, m in ms.items():
             print(f"mpc_step    {name:<16} median {m['median_ms']:5.1f} ms  p95 {m['p95_ms']:5.1f} ms  "
-                  f"N {m['N']} H {m['H']} {m['device']}  = {100 * m['budget_share']:.0f} % of the 20 ms budget")
+                  f"whole period (step + plan + tail) median {m['tick_median_ms']:5.1f} ms  p95 "
+                  f"{m['tick_p95_ms']:5.1f} ms  N {m['N']} H {m['H']} {m['device']}  = "
+                  f"{100 * m['budget_share']:.0f} % of the 20 ms budget")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(res, indent=1, default=float))

@@ -83,6 +83,7 @@ class _Stats:
     tracking_dev: deque[float] = field(default_factory=lambda: deque(maxlen=100))  #: [rad] max |q - q_target|
     reanchors: int = 0
     skipped: int = 0  #: real time: ticks that found their period already sent (the robot clock lagged)
+    late_ticks: int = 0  #: real time: ticks a period late, that sent the message they had missed
     clock_jumps: int = 0  #: joint-state stamps that jumped (a restarted robot): a new grid
 
 
@@ -258,9 +259,14 @@ class ControlLoop:
             pl.reset(s.q, t - 1.5 * pl.period)
             self.started = True
         k = pl.index(t)
-        if k <= pl.last_k:
+        if k <= pl.last_k:  # a tick early in the period it already served: the next one sends
             self.stats.skipped += 1
             return None
+        if pl.last_k >= 0 and k <= pl.last_k + 1 + pl.cfg.commit_periods - 3:
+            # a late tick (or on time) sends the next period's message, whose content does not
+            # depend on when it is sent: arriving within the commit budget it changes nothing
+            self.stats.late_ticks += k > pl.last_k + 1
+            k = pl.last_k + 1
         ctl = self.ctl
         if self.new_goal is not None and self.enabled and not stale:
             self.goal, self.new_goal = self.new_goal, None
@@ -387,6 +393,7 @@ class ControlLoop:
             "tracking_error_rad_max": max(self.stats.tracking_dev, default=0.0),
             "reanchors": self.stats.reanchors,
             "skipped_ticks": self.stats.skipped,
+            "late_ticks": self.stats.late_ticks,
         }
         why = self.last_rejection if status == REJECTED_GOAL else self.reason
         message = f"{status}: {why}" if why else status

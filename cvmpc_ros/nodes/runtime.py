@@ -24,6 +24,7 @@ def spin_node(name: str, make_node: Callable[[], Any], ros_argv: list[str],
     is destroyed (e.g. the recorder closes its open bag); the context is always shut down.
     """
     import rclpy
+    from rclpy.exceptions import ParameterException
     from rclpy.executors import ExternalShutdownException
 
     rclpy.init(args=ros_argv)
@@ -35,7 +36,7 @@ def spin_node(name: str, make_node: Callable[[], Any], ros_argv: list[str],
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except CvmpcError as exc:
+    except (CvmpcError, ParameterException) as exc:  # a bad parameter (range, type) is bad input too
         print(f"{name}: {exc}", file=sys.stderr)
         return 2
     finally:
