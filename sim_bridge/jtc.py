@@ -20,8 +20,9 @@ jazzy branch: ``JointTrajectoryController::update`` / ``validate_trajectory_msg`
   position is held at rest (``set_hold_position``).
 
 JTC parameters modelled (JTC defaults in brackets): ``joints``; the controller manager's update
-period [our 1 kHz]; ``interpolate_from_desired_state`` [false; ours true: a new
-trajectory then starts from the commanded, not the measured, state]; ``allow_nonzero_velocity_at_trajectory_end`` [false]; ``cmd_timeout`` [0.0 = off].
+period [our 1 kHz]; ``interpolate_from_desired_state`` [false; ours true: a new trajectory then
+starts from the commanded, not the measured, state]; ``allow_nonzero_velocity_at_trajectory_end``
+[false]; ``cmd_timeout`` [0.0 = off].
 Fixed at their defaults: ``allow_partial_joints_goal`` false, ``allow_integration_in_goal_trajectories``
 false, ``interpolation_method`` splines, speed scaling 1, no path / goal tolerances (so every
 sample is commanded), no angle wrap-around, a command interface without ``effort`` (so effort
