@@ -421,7 +421,8 @@ def _run_node(ros_argv: list[str]) -> int:
         node = Demonstrator()
         return node.run()
     except (KeyboardInterrupt, ExternalShutdownException):
-        return 130
+        print("demonstrator: interrupted (the recorder closes the open bag)", file=sys.stderr)
+        return 0  # Ctrl-C is how an operator ends a session: not a failure
     except (CvmpcError, _Abort) as exc:
         print(f"demonstrator: error: {exc}", file=sys.stderr)
         return 1

@@ -271,7 +271,8 @@ def _run_node(ros_argv: list[str]) -> int:
             now = self.get_clock().now()
             msg = Header(stamp=now.to_msg(), frame_id=kind)
             self.writer.write(EVENT_TOPIC, event_type, serialize_message(msg), now.nanoseconds)
-            self.pub_events.publish(msg)
+            if self.context.ok():  # at Ctrl-C the bag is closed after the context is down
+                self.pub_events.publish(msg)
             return now.nanoseconds, f"{msg.stamp.sec}.{msg.stamp.nanosec:09d}"
 
         def metadata(self) -> dict[str, str]:
