@@ -179,6 +179,22 @@ class WaiterController:
         self.q_target, self.dq_target = cmd.q, cmd.dq
         return StepResult(command=cmd, step_ms=(time.perf_counter() - t0) * 1e3, info=dict(info))
 
+    def warm_up(self, steps: int = 3) -> None:
+        """A few MPC steps from the 'center' start (so that the first real step is not slow), then
+        forgotten: no goal, the optimizer and the filter reset."""
+        q0 = self.panda.config.home_q("center")
+        self.reset(q0)
+        p0 = self.kin.pose(torch.as_tensor(q0, dtype=self.dtype, device=self.device))[0]
+        p0 = p0.detach().cpu().numpy().astype(np.float64)
+        lo, hi = np.array(self.workspace.lower), np.array(self.workspace.upper)
+        self.set_goal(np.clip(p0 + np.array([0.05, 0.05, 0.0]), lo, hi))
+        q, dq = q0, np.zeros_like(q0)
+        for _ in range(steps):
+            c = self.step(q, dq).command
+            q, dq = c.q, c.dq
+        self.reset(q0)
+        self.goal = None
+
     def planned(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray, periods: int
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The knots of the next ``periods`` periods after the knot (q, dq, ddq) from the optimizer's

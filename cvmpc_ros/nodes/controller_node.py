@@ -104,22 +104,6 @@ def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
     return parser.parse_args(remove_ros_args(["controller", *argv])[1:])
 
 
-def warm_up(ctl: Any, steps: int = 3) -> None:
-    """A few MPC steps from the 'center' start so the first real step is not slow; then forget them."""
-    q0 = ctl.panda.config.home_q("center")
-    ctl.reset(q0)
-    p0 = ctl.kin.pose(torch.as_tensor(q0, dtype=ctl.dtype, device=ctl.device))[0]
-    p0 = p0.detach().cpu().numpy().astype(np.float64)
-    lo, hi = np.array(ctl.workspace.lower), np.array(ctl.workspace.upper)
-    ctl.set_goal(np.clip(p0 + np.array([0.05, 0.05, 0.0]), lo, hi))
-    q, dq = q0, np.zeros(7)
-    for _ in range(steps):
-        c = ctl.step(q, dq).command
-        q, dq = c.q, c.dq
-    ctl.reset(q0)
-    ctl.goal = None
-
-
 class ControllerNode(Node):  # type: ignore[misc]
     """The controller as a node: parameters, topics, timers; the logic is :attr:`loop`."""
 
@@ -159,7 +143,7 @@ class ControllerNode(Node):  # type: ignore[misc]
         if abs(rate * self.ctl.dt - 1.0) > 1e-6:
             raise ConfigError(f"{rate:g} Hz does not match the controller's period {self.ctl.dt:g} s "
                               f"(its trajectory knots lie on that grid)", field="rate")
-        warm_up(self.ctl)
+        self.ctl.warm_up()
         self.names = list(self.ctl.panda.config.joint_names)
         self.loop = ControlLoop(self.ctl, self.ctl.planner(), LoopConfig(
             stale_timeout=stale, receive_timeout=recv, sync=sync, world_frame=self.world_frame))
