@@ -184,10 +184,9 @@ class WaiterController:
         forgotten: no goal, the optimizer and the filter reset."""
         q0 = self.panda.config.home_q("center")
         self.reset(q0)
-        p0 = self.kin.pose(torch.as_tensor(q0, dtype=self.dtype, device=self.device))[0]
-        p0 = p0.detach().cpu().numpy().astype(np.float64)
+        p0 = self.kin.pose(torch.as_tensor(q0, dtype=self.dtype, device=self.device))[0].detach().cpu().numpy()
         lo, hi = np.array(self.workspace.lower), np.array(self.workspace.upper)
-        self.set_goal(np.clip(p0 + np.array([0.05, 0.05, 0.0]), lo, hi))
+        self.set_goal(np.clip(p0.astype(np.float64) + np.array([0.05, 0.05, 0.0]), lo, hi))
         q, dq = q0, np.zeros_like(q0)
         for _ in range(steps):
             c = self.step(q, dq).command
