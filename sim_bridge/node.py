@@ -6,10 +6,12 @@ JTC does (:class:`sim_bridge.jtc.TrajectoryExecutor`: JTC's validation and rejec
 message replaces the running trajectory at the next 1 kHz update, the spline from the point
 before it, hold after the last point, ``cmd_timeout``), and publishes the measured joint state, the
 simulation clock and the ground truth of the tray and the object. All stamps are *robot* time (the
-``/clock`` it publishes; run other nodes with ``use_sim_time:=true``): it starts at
-:data:`sim_bridge.simulator.CLOCK_START` (a JTC reads a zero stamp as "now") and never runs
-backwards: ``~/reset`` restarts the simulator and the executor (holding the start configuration),
-but the published time keeps counting from where it was. A message is validated against the
+``/clock`` it publishes; the controller times itself by the joint states' stamps, other nodes may
+use ``use_sim_time:=true``): it starts at :data:`sim_bridge.simulator.CLOCK_START` (a JTC reads a
+zero stamp as "now") and never runs backwards: ``~/reset`` restarts the simulator and the executor
+(holding the start configuration) and the published time jumps ``RESET_GAP`` (0.1 s) ahead, so that
+a trajectory still in flight from before the reset (its first point earlier) is told apart and
+ignored — the robot was moved under it. A message is validated against the
 simulation clock at its arrival; a rejected one is logged with JTC's reason and counted on
 ``/diagnostics``.
 
