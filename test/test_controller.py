@@ -97,3 +97,19 @@ def test_eval_one_episode_json(tmp_path) -> None:  # type: ignore[no-untyped-def
     assert ep["success"], f"the demonstrator failed a single episode: {ep}"
     assert ep["slip_m"] < 0.02 and ep["v_max"] > 0.2, ep
     assert png.stat().st_size > 10_000
+
+
+def test_unavailable_device_is_a_one_line_error(panda, capsys) -> None:  # type: ignore[no-untyped-def]
+    """--device cuda where torch has no CUDA (and a device that is no torch device): one line, exit 2."""
+    from cvmpc_ros.devices import check_device
+
+    assert check_device("cpu") == torch.device("cpu")
+    with pytest.raises(InputError, match="'tpu'"):
+        check_device("tpu")
+    if torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    with pytest.raises(InputError, match="device 'cuda'.*not available"):
+        make_controller("mpc-goal", "cube", panda=panda, device="cuda")
+    assert cvmpc(["eval", "--controller", "mpc-goal", "--episodes", "1", "--device", "cuda"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "cuda" in err[0], err

@@ -153,6 +153,9 @@ def bench_ensemble(device: str, repeats: int = 30) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     import torch
 
+    from cvmpc_ros.devices import check_device
+
+    check_device(args.device)
     torch.set_num_threads(args.threads)
     want = set(args.only or ("kinematics", "physics", "tracking", "mpc_step", "optimizer", "ensemble"))
     res: dict[str, Any] = {"machine": {"cpus": os.cpu_count(), "platform": platform.platform(),

@@ -50,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
     import torch
 
+    from cvmpc_ros.devices import check_device
     from cvmpc_ros.errors import InputError
     from cvmpc_ros.learning.dataset import TransitionDataset
     from cvmpc_ros.learning.model_io import META_FILE, WEIGHTS_FILE, save_model
@@ -68,8 +69,7 @@ def run(args: argparse.Namespace) -> int:
         "hidden": None if args.hidden is None else tuple(args.hidden), "batch_size": args.batch_size,
         "lr": args.lr, "seed": args.seed, "device": args.device, "target": args.target}
     cfg = dataclasses.replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
-    if cfg.device.startswith("cuda") and not torch.cuda.is_available():
-        raise InputError(f"--device {cfg.device}: CUDA is not available here")
+    check_device(cfg.device)
     torch.set_num_threads(args.threads)
 
     ds = TransitionDataset.load(args.dataset)

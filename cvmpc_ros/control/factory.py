@@ -10,6 +10,7 @@ from cvmpc_ros.control.controller import WaiterController
 from cvmpc_ros.control.costs.base import CostTerm
 from cvmpc_ros.control.spec import ControllerSpec, load_controller_spec
 from cvmpc_ros.control.workspace import Workspace, load_workspace
+from cvmpc_ros.devices import check_device
 from cvmpc_ros.errors import NotFoundError
 from cvmpc_ros.objects import ObjectSpec, load_object
 from cvmpc_ros.paths import config_dir
@@ -58,8 +59,8 @@ def make_controller(name: str | Path, obj: str | Path | ObjectSpec | None, *, mu
         ConfigError: an invalid controller file or override.
         ModelError: a model of the wrong kind / observation set, or a damaged one.
     """
+    dev = check_device(device)
     spec = load_controller_spec(name, mu=mu, model=model, lam=lam, members=members, weight=weight)
     o = obj if isinstance(obj, ObjectSpec) or obj is None else load_object(obj)
-    dev = torch.device(device)
     return WaiterController(spec, panda or build_panda_model(), o, workspace or load_workspace(),
                             device=dev, dtype=dtype, extra_costs=value_cost(spec, dev, dtype))
