@@ -1,24 +1,91 @@
 #!/usr/bin/env python3
-"""Print the README's results table (markdown) from results/*-cube.json (written by cvmpc eval)."""
+"""Print the README's result tables (markdown) from the eval JSONs in results/ (written by cvmpc eval):
+
+    scripts/results-table.py            # all tables
+    scripts/results-table.py main       # one of: main, franka_pid, heldout, pessimism
+"""
 
 import json
+import math
 import sys
 from pathlib import Path
 
 ORDER = ["mpc-friction", "cvmpc", "cvmpc-pwp", "mpc-learned-cost", "mpc-biased", "mpc-orientation", "mpc-goal"]
 root = Path(__file__).resolve().parent.parent / "results"
-print("| controller | success % | α_max [deg] | ‖v‖_max [m/s] | ‖ω‖_max [rad/s] | time to goal [s] | failures |")
-print("|---|---|---|---|---|---|---|")
-for name in ORDER:
-    f = root / f"{name}-cube.json"
-    if not f.is_file():
-        continue
-    r = json.loads(f.read_text())
-    m = r["metrics"]
 
-    def ms(k: str, m: dict = m) -> str:  # type: ignore[type-arg]
-        return f"{m[k]['mean']:.2f} ± {m[k]['sem']:.2f}"
 
-    fails = ", ".join(f"{k} {v}" for k, v in r["failures"].items()) or "-"
-    print(f"| `{name}` | {100 * r['success_rate']:.1f} | {ms('alpha_max_deg')} | {ms('v_max')} | {ms('omega_max')} "
-          f"| {ms('time_s')} | {fails} |", file=sys.stdout)
+def load(path: Path) -> dict | None:  # type: ignore[type-arg]
+    return json.loads(path.read_text()) if path.is_file() else None
+
+
+def ms(m: dict, k: str) -> str:  # type: ignore[type-arg]
+    return "-" if math.isnan(m[k]["mean"]) else f"{m[k]['mean']:.2f} ± {m[k]['sem']:.2f}"
+
+
+def fails(r: dict) -> str:  # type: ignore[type-arg]
+    return ", ".join(f"{k} {v}" for k, v in r["failures"].items()) or "-"
+
+
+def metrics_table(folder: Path) -> None:
+    print("| controller | success % | α_max [deg] | ‖v‖_max [m/s] | ‖ω‖_max [rad/s] | time to goal [s] | failures |")
+    print("|---|---|---|---|---|---|---|")
+    for name in ORDER:
+        r = load(folder / f"{name}-cube.json")
+        if r is None:
+            continue
+        m = r["metrics"]
+        print(f"| `{name}` | {100 * r['success_rate']:.1f} | {ms(m, 'alpha_max_deg')} | {ms(m, 'v_max')} "
+              f"| {ms(m, 'omega_max')} | {ms(m, 'time_s')} | {fails(r)} |")
+
+
+def heldout() -> None:
+    rows = [("mpc-friction", "`mpc-friction`"), ("cvmpc-lam2-w10", "`cvmpc` (λ 2, weight 10, shipped)"),
+            ("cvmpc-pwp-lam2-w10", "`cvmpc-pwp` (λ 2, weight 10)"), ("cvmpc-lam20-w100", "`cvmpc` (λ 20, weight 100)")]
+    print("| controller (seed 1) | success % | failures | ‖v‖_max [m/s] | time to goal [s] |")
+    print("|---|---|---|---|---|")
+    for key, label in rows:
+        r = load(root / f"heldout-seed1-{key}-cube.json")
+        if r is None:
+            continue
+        m = r["metrics"]
+        print(f"| {label} | {100 * r['success_rate']:.1f} | {fails(r)} | {m['v_max']['mean']:.2f} "
+              f"| {m['time_s']['mean']:.2f} |")
+
+
+def mcnemar(b: int, c: int) -> float:
+    """Exact two-sided McNemar p-value of b : c discordant pairs."""
+    n = b + c
+    if n == 0:
+        return 1.0
+    k = min(b, c)
+    p = 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n
+    return min(1.0, p)
+
+
+def pessimism() -> None:
+    print("| λ | weight | weight / λ | ISP % | PWP % | ISP-only : PWP-only | p |")
+    print("|---|---|---|---|---|---|---|")
+    for lam, w in (("20", "100"), ("5", "25"), ("2", "10"), ("0.5", "2.5"), ("2", "100"), ("5", "400"), ("2", "1000")):
+        isp = load(root / f"pessimism-cvmpc-lam{lam}-w{w}.json")
+        pwp = load(root / f"pessimism-cvmpc-pwp-lam{lam}-w{w}.json")
+        if isp is None or pwp is None:
+            continue
+        a = [e["success"] for e in isp["episodes"]]
+        b = [e["success"] for e in pwp["episodes"]]
+        only_a = sum(x and not y for x, y in zip(a, b, strict=True))
+        only_b = sum(y and not x for x, y in zip(a, b, strict=True))
+        p = mcnemar(only_a, only_b)
+        ratio = float(w) / float(lam)
+        print(f"| {lam} | {w} | {ratio:g} | {100 * isp['success_rate']:.1f} | {100 * pwp['success_rate']:.1f} "
+              f"| {only_a} : {only_b} | {'–' if only_a + only_b == 0 else f'{p:.2g}'} |")
+
+
+TABLES = {"main": lambda: metrics_table(root), "franka_pid": lambda: metrics_table(root / "franka_pid"),
+          "heldout": heldout, "pessimism": pessimism}
+
+if __name__ == "__main__":
+    for name in sys.argv[1:] or list(TABLES):
+        if name not in TABLES:
+            sys.exit(f"unknown table '{name}'; one of {', '.join(TABLES)}")
+        print(f"\n{name}:\n")
+        TABLES[name]()
