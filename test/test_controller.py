@@ -108,7 +108,7 @@ def test_unavailable_device_is_a_one_line_error(panda, capsys) -> None:  # type:
         check_device("tpu")
     if torch.cuda.is_available():
         pytest.skip("this machine has CUDA")
-    with pytest.raises(InputError, match="device 'cuda'.*not available"):
+    with pytest.raises(InputError, match=r"device 'cuda'.*not available"):
         make_controller("mpc-goal", "cube", panda=panda, device="cuda")
     assert cvmpc(["eval", "--controller", "mpc-goal", "--episodes", "1", "--device", "cuda"]) == 2
     err = capsys.readouterr().err.strip().splitlines()

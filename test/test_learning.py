@@ -170,10 +170,19 @@ def test_ensemble_members_independently_initialised() -> None:
     assert not torch.equal(a.w0, c.w0)
 
 
-def test_ensemble_gflops_reported() -> None:
-    m = ValueEnsemble(9, 80, (32, 32), obs_set="rot")
-    g = ensemble_gflops(m, 2048, repeats=3)
-    assert math.isfinite(g) and g > 0.1
+def test_ensemble_flop_count_is_its_weights_and_gflops_follow_from_the_timing() -> None:
+    """The FLOP count behind the bench's GFLOP/s is 2 x the weights a state meets (one multiply-add
+    per weight, every member), and the reported rate is that count over the measured time."""
+    from cvmpc_ros.learning.ensemble import ensemble_timing
+
+    for D, K, hidden in ((9, 80, (32, 32)), (6, 5, (8, 16, 4))):
+        m = ValueEnsemble(D, K, hidden, obs_set="rot" if D == 9 else None)
+        weights = [p for n, p in m.named_parameters() if n.startswith("w")]
+        assert len(weights) == len(hidden) + 1
+        assert m.flops_per_state() == 2 * sum(w.numel() for w in weights)
+    t = ensemble_timing(m, 300, chunk=64, repeats=3, warmup=1)
+    assert t["ms"] > 0 and t["gflops"] == pytest.approx(m.flops_per_state() * 300 / (t["ms"] * 1e-3) / 1e9)
+    assert math.isfinite(ensemble_gflops(m, 300, repeats=2))
 
 
 # -- training ---------------------------------------------------------------------------------------

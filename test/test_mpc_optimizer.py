@@ -422,12 +422,30 @@ def test_config_from_mapping_and_errors(tmp_path: Any) -> None:
         MPPI(MPPIConfig(init_std=(0.1, 0.2, 0.3)), FnRollout(2, lambda a: a.sum(-1)))
 
 
-def test_rollout_protocol() -> None:
-    assert isinstance(DoubleIntegrator((0.0,)), Rollout)
-    assert not isinstance(object(), Rollout)
+def test_the_optimizer_takes_any_rollout_and_refuses_what_is_not_one() -> None:
+    """The Rollout protocol is the whole interface: a toy problem and the robot's rollout both pass
+    it, and MPPI refuses anything else with a clear error instead of failing mid-step."""
+    from cvmpc_ros.control.factory import make_controller
+    from cvmpc_ros.mpc.optimizer import BoundedRollout
+
+    panda_rollout = make_controller("mpc-goal", "cube").rollout
+    for r in (DoubleIntegrator((0.0,)), DoubleIntegrator((0.0, 1.0), amax=2.0), panda_rollout):
+        assert isinstance(r, Rollout)
+        MPPI(MPPIConfig(num_particles=8, horizon=4), r)
+    assert isinstance(panda_rollout, BoundedRollout) and not isinstance(DoubleIntegrator((0.0,)), BoundedRollout)
+
+    class NoCost:
+        action_dim = 2
+
+    for bad in (object(), NoCost()):
+        with pytest.raises(ConfigError, match="is not a Rollout"):
+            MPPI(MPPIConfig(num_particles=8, horizon=4), bad)  # type: ignore[arg-type]
 
 
 def test_bench_optimizer_overhead_reports_times() -> None:
+    """The bench subtracts the time spent in the cost: the optimizer's own share is below the whole
+    step (it would equal it if the cost were not timed or not subtracted), and the p90 is above the median."""
     r = bench_optimizer_overhead(N=64, H=10, nu=3, steps=5, warmup=1)
-    assert r["overhead_ms"] > 0 and r["step_ms"] >= r["overhead_ms"]
+    assert r["cost_ms"] > 0 and 0 < r["overhead_ms"] < r["step_ms"]
+    assert r["overhead_p90_ms"] >= r["overhead_ms"]
     assert (r["N"], r["H"], r["nu"], r["device"]) == (64, 10, 3, "cpu")

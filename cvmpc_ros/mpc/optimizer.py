@@ -248,6 +248,9 @@ class MPPI:
         device: torch.device | str = "cpu",
         dtype: torch.dtype = torch.float32,
     ):
+        if not isinstance(rollout, Rollout):
+            raise ConfigError(f"{type(rollout).__name__} is not a Rollout: it needs an int action_dim and "
+                              f"cost(state, actions (N, H, nu)) -> (N, H)")
         self.config = config
         self.rollout = rollout
         self.device = torch.device(device)
