@@ -95,7 +95,8 @@ def bench_mpc_steps(device: str, steps: int) -> dict[str, Any]:
             plan = planner.plan(k, step=True)  # the whole period: the MPC step, its plan, the braking tail
             tick = (time.perf_counter() - t0) * 1e3
             if k > 10:
-                ts.append(plan.step.step_ms)  # type: ignore[attr-defined]
+                assert plan.step is not None
+                ts.append(plan.step.step_ms)
                 ticks.append(tick)
         out[name] = {"median_ms": float(np.median(ts)), "p95_ms": float(np.percentile(ts, 95)),
                      "tick_median_ms": float(np.median(ticks)), "tick_p95_ms": float(np.percentile(ticks, 95)),

@@ -295,8 +295,8 @@ class ControlLoop:
             step = False
         step_ms = 0.0
         if step and plan.step is not None:
-            cmd = plan.step.command  # type: ignore[attr-defined]
-            step_ms = float(plan.step.step_ms)  # type: ignore[attr-defined]
+            cmd = plan.step.command
+            step_ms = float(plan.step.step_ms)
             self.stats.step_ms.append(step_ms)
             if cmd.rejected or "position" in cmd.reason:
                 self.goal = None

@@ -30,11 +30,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cvmpc_ros.control.braking import BrakingTail
 from cvmpc_ros.control.joint_trajectory import JointTrajectory, rolling, sample
+
+if TYPE_CHECKING:  # the controller builds its planner: a runtime import would be circular
+    from cvmpc_ros.control.controller import StepResult, WaiterController
 
 
 @dataclass(frozen=True)
@@ -53,7 +57,7 @@ class Plan:
     trajectory: JointTrajectory  #: to send
     new_index: int  #: grid index of the MPC's new knot (-1: no step: braking / holding)
     new: tuple[np.ndarray, np.ndarray, np.ndarray] | None  #: that knot (q, dq, ddq), (nq,) each
-    step: object | None = None  #: the controller's StepResult
+    step: StepResult | None = None  #: the MPC step (None: no step)
 
 
 class RollingPlanner:
@@ -66,7 +70,7 @@ class RollingPlanner:
         tail: the braking tail.
     """
 
-    def __init__(self, controller: object, cfg: RollingConfig, tail: BrakingTail):
+    def __init__(self, controller: WaiterController, cfg: RollingConfig, tail: BrakingTail):
         if cfg.commit_periods < 2:
             raise ValueError("commit_periods must be >= 2 (the running segment's two ends)")
         self.ctl = controller
@@ -150,11 +154,11 @@ class RollingPlanner:
             kq, kv, ka = (np.stack(x) for x in zip(*(self.knot(j) for j in range(k, k + D)), strict=True))
             parts = [(kq, kv, ka)]
             if step:
-                res = self.ctl.step(kq[-1], kv[-1], ka[-1])  # type: ignore[attr-defined]
+                res = self.ctl.step(kq[-1], kv[-1], ka[-1])
                 c = res.command
                 new = (c.q, c.dq, c.ddq)
                 parts.append((c.q[None], c.dq[None], c.ddq[None]))
-                pq, pv, pa = self.ctl.planned(c.q, c.dq, c.ddq, self.cfg.plan_periods)  # type: ignore[attr-defined]
+                pq, pv, pa = self.ctl.planned(c.q, c.dq, c.ddq, self.cfg.plan_periods)
                 if len(pq):
                     parts.append((pq, pv, pa))
             n_before = sum(p[0].shape[0] for p in parts)
