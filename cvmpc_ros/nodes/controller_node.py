@@ -171,6 +171,7 @@ class ControllerNode(Node):  # type: ignore[misc]
             self.create_timer(self.ctl.dt, self.control, clock=self.steady)
         self._last_status = ""
         self._clock_checked = False
+        self._pending: Tick | None = None  #: real time: the next period's message, sent at the next tick
         self.get_logger().info(
             f"controller '{name}' believing '{obj}'{f' mu {mu:g}' if mu > 0 else ''}, "
             f"{'sync (a message per joint state)' if sync else f'{rate:g} Hz'}, stamps '{self.stamp_mode}', "
@@ -187,14 +188,23 @@ class ControllerNode(Node):  # type: ignore[misc]
             self.on_joint_state(got[0])
 
     def control(self) -> None:
-        """One period: the loop's message, published."""
-        if self._reader is not None:
-            self.take_joint_state()
+        """One period. Sync: the message answering the newest state, published at once. Real time: first
+        the message computed at the last tick goes out — at the timer's own phase, whatever the MPC
+        takes —, then the next period's message is computed (its content does not depend on when it
+        is sent: it goes out during its own period, as an unpipelined one would, one tick later)."""
         ts = self.t_steady()
+        if self._reader is not None:
+            if self._pending is not None:
+                due, self._pending = self._pending, None
+                self.publish(due, ts)
+            self.take_joint_state()
         try:
-            tk = self.loop.tick(self.loop.robot_time(ts) if self.loop.latest else 0.0, ts)
-            if tk is not None:
+            ahead = 0.0 if self.loop.cfg.sync else self.ctl.dt
+            tk = self.loop.tick(self.loop.robot_time(ts) + ahead if self.loop.latest else 0.0, ts)
+            if tk is not None and self._reader is None:
                 self.publish(tk, ts)
+            elif tk is not None:
+                self._pending = tk
         except Exception as exc:  # keep the node alive: the robot runs the last plan and its stop
             self.get_logger().error(f"control step failed, nothing published: {exc!r}",
                                     throttle_duration_sec=1.0)
@@ -290,7 +300,6 @@ class ControllerNode(Node):  # type: ignore[misc]
         self.pub_diag.publish(cv.to_diagnostic_array(
             f"{self.get_name()}: waiter controller", level, message, values,
             stamp=cv.sec_to_time(max(t, 0.0)), hardware_id="panda"))
-
 
 
 def _destroy_reader(node: ControllerNode) -> None:
