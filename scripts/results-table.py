@@ -2,7 +2,7 @@
 """Print the README's result tables (markdown) from the eval JSONs in results/ (written by cvmpc eval):
 
     scripts/results-table.py            # all tables
-    scripts/results-table.py main       # one of: main, franka_pid, heldout, pessimism
+    scripts/results-table.py main       # one of: main, franka_pid, heldout, pessimism, realtime
 """
 
 import json
@@ -80,8 +80,30 @@ def pessimism() -> None:
               f"| {only_a} : {only_b} | {'–' if only_a + only_b == 0 else f'{p:.2g}'} |")
 
 
+def realtime() -> None:
+    runs = [("`mpc-friction`", "bench_realtime.json"), ("`mpc-friction`, relay", "bench_realtime_relay.json"),
+            ("`cvmpc`", "bench_realtime_cvmpc.json"), ("`cvmpc`, relay", "bench_realtime_cvmpc_relay.json"),
+            ("`cvmpc`, goal seed 1", "bench_realtime_cvmpc_seed1.json")]
+    print("| run (10 goals; seed 0 unless said) | reached: real time / lockstep | goals with slip within 2 mm of "
+          "lockstep | first goal the cube slid > 2 cm: real time / lockstep | p95 period | > 22 ms | max period "
+          "| rejected | MPC step median / p95 |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, file in runs:
+        r = load(root / file)
+        if r is None:
+            continue
+        pairs = [(g["realtime"]["slip_mm"], g["lockstep"]["slip_m"] * 1e3) for g in r["goals"]]
+        within = sum(abs(a - b) <= 2.0 for a, b in pairs)
+        lost = [next((str(i + 1) for i, p in enumerate(pairs) if p[j] > 20.0), "none") for j in (0, 1)]
+        per = r["periods"]
+        print(f"| {name} | {r['reached_realtime']} / {r['reached_lockstep']} | {within} / {len(pairs)} "
+              f"| {lost[0]} / {lost[1]} | {per['p95_ms']:.2f} ms | {100 * per['share_over_limit']:.1f} % "
+              f"| {per['max_ms']:.0f} ms | {r['bridge'].get('rejected', '?')} "
+              f"| {r['controller_step_ms_median']:.1f} / {r['controller_step_ms_p95']:.1f} ms |")
+
+
 TABLES = {"main": lambda: metrics_table(root), "franka_pid": lambda: metrics_table(root / "franka_pid"),
-          "heldout": heldout, "pessimism": pessimism}
+          "heldout": heldout, "pessimism": pessimism, "realtime": realtime}
 
 if __name__ == "__main__":
     for name in sys.argv[1:] or list(TABLES):
