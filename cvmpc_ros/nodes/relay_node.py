@@ -208,8 +208,7 @@ def _run_node(ros_argv: list[str]) -> int:
     def stop(node: CommandRelay) -> None:
         node.stop()
 
-    rc = spin_node("command_relay", CommandRelay, ros_argv, on_exit=stop)
-    return 2 if rc == 1 else rc  # a bad parameter: a usage error
+    return spin_node("command_relay", CommandRelay, ros_argv, on_exit=stop)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
