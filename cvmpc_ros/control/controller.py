@@ -105,8 +105,6 @@ class WaiterController:
         self.rollout = PandaRollout(self.kin, costs, dts, acc * spec.safety.acceleration_fraction)
         self.mppi = MPPI(spec.mppi, self.rollout, device=self.device, dtype=dtype)
         self.safety = SafetyFilter(spec.safety, panda.config.limits, panda.q_lower, panda.q_upper)
-        self.q_target: np.ndarray | None = None
-        self.dq_target: np.ndarray | None = None
         self.goal: np.ndarray | None = None
 
     @property
@@ -136,11 +134,10 @@ class WaiterController:
         return RollingPlanner(self, self.spec.rolling, tail)
 
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
-        """Start from the measured state (arm assumed at rest unless dq is given)."""
+        """A fresh start at the measured state (checked; arm at rest unless dq is given): the
+        optimizer's plan and the safety filter's memory are reset."""
         q = np.asarray(q, dtype=np.float64)
         self._check_state(q, dq if dq is not None else np.zeros(7))
-        self.q_target = q.copy()
-        self.dq_target = np.zeros(7) if dq is None else np.asarray(dq, dtype=np.float64).copy()
         self.mppi.reset()
         self.safety.reset()
 
@@ -176,7 +173,6 @@ class WaiterController:
         self.safety.ddq_prev = a0.copy()
         cmd = self.safety(q, dq, request)
         self.mppi.shift()
-        self.q_target, self.dq_target = cmd.q, cmd.dq
         return StepResult(command=cmd, step_ms=(time.perf_counter() - t0) * 1e3, info=dict(info))
 
     def warm_up(self, steps: int = 3) -> None:

@@ -39,7 +39,6 @@ class LoopConfig:
     world_frame: str = "world"
     goal_tolerance: float = 0.02  #: [m] reached: commanded tray within this of the goal
     rest_tolerance: float = 0.02  #: [-] reached: ||[v; w]|| of the commanded tray below this
-    brake_acceleration_scale: float = 0.25  #: [-] of the joint acceleration limits when braking
 
 
 @dataclass
@@ -80,7 +79,7 @@ class _Stats:
     stale_halts: int = 0
     bad_states: int = 0
     state_age_ms: deque[float] = field(default_factory=lambda: deque(maxlen=100))
-    tracking_dev: deque[float] = field(default_factory=lambda: deque(maxlen=100))  #: [rad] max |q - q_target|
+    tracking_dev: deque[float] = field(default_factory=lambda: deque(maxlen=100))  #: [rad] max |q_meas - q_desired|
     reanchors: int = 0
     skipped: int = 0  #: real time: ticks that found their period already sent (the robot clock lagged)
     late_ticks: int = 0  #: real time: ticks a period late, that sent the message they had missed
