@@ -17,7 +17,7 @@ import torch
 from cvmpc_ros.control.controller import WaiterController
 from cvmpc_ros.control.loop import ControlLoop, LoopConfig, Tick
 from cvmpc_ros.errors import InputError
-from cvmpc_ros.evaluation.metrics import GOAL_TOLERANCE, REST_TOLERANCE, SLIP_LIMIT, EpisodeResult
+from cvmpc_ros.evaluation.metrics import GOAL_TOLERANCE, REST_TOLERANCE, SLIP_LIMIT, EpisodeResult, Settling
 from cvmpc_ros.objects import ObjectSpec
 from cvmpc_ros.robot.kinematics import TrayKinematics, tilt_angle
 from sim_bridge.simulator import CLOCK_START
@@ -105,12 +105,19 @@ class GoalJudge:
     v_max: float = 0.0
     w_max: float = 0.0
     slip_max: float = 0.0
-    reached_at: float | None = None
-    at_rest: int = 0
     failure: str = "timeout"
     step_ms: list[float] = field(default_factory=list)
     trace: dict[str, list[float]] = field(
         default_factory=lambda: {"t": [], "tilt_deg": [], "speed": [], "slip_mm": [], "dist": []})
+    settling: Settling = field(init=False)  #: the at-rest streak (times from the goal's start)
+
+    def __post_init__(self) -> None:
+        self.settling = Settling(self.settle_steps)
+
+    @property
+    def reached_at(self) -> float | None:
+        """[s] from the goal's start, the first period of the at-rest streak."""
+        return self.settling.reached_at
 
     def observe(self, kin: TrayKinematics, res: Any, tk: Tick | None, slip: float) -> bool:
         """A period that ended in state ``res`` after message ``tk``; ``slip`` [m] is this goal's
@@ -131,16 +138,9 @@ class GoalJudge:
         if res.fallen or res.tipped or slip > SLIP_LIMIT:
             self.failure = "fallen" if res.fallen else "tipped" if res.tipped else "slip"
             return True
-        if dist < GOAL_TOLERANCE and np.hypot(v, w) < REST_TOLERANCE:
-            self.at_rest += 1
-            if self.reached_at is None:
-                self.reached_at = res.time - self.t_start
-            if self.at_rest >= self.settle_steps:
-                self.failure = ""
-                return True
-        else:
-            self.at_rest = 0
-            self.reached_at = None
+        if self.settling.update(dist, float(np.hypot(v, w)), res.time - self.t_start):
+            self.failure = ""
+            return True
         return False
 
     def result(self, time_limit: float) -> EpisodeResult:

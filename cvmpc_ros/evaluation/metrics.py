@@ -15,6 +15,29 @@ SLIP_LIMIT = 0.02  #: [m] object displacement on the tray that fails an episode
 
 
 @dataclass
+class Settling:
+    """The at-rest streak that makes a goal reached: the tray within ``goal_tolerance`` of the goal
+    and ||[v; w]|| below ``rest_tolerance`` for ``settle_steps`` consecutive control periods."""
+
+    settle_steps: int = 5
+    goal_tolerance: float = GOAL_TOLERANCE  #: [m]
+    rest_tolerance: float = REST_TOLERANCE  #: [-]
+    at_rest: int = 0  #: periods of the current streak
+    reached_at: float | None = None  #: time of the streak's first period (None: no streak)
+
+    def update(self, dist: float, speed: float, t: float) -> bool:
+        """One period at time ``t`` with the tray ``dist`` [m] from the goal at ``speed``; whether
+        the streak is now long enough."""
+        if dist < self.goal_tolerance and speed < self.rest_tolerance:
+            self.at_rest += 1
+            if self.reached_at is None:
+                self.reached_at = t
+            return self.at_rest >= self.settle_steps
+        self.at_rest, self.reached_at = 0, None
+        return False
+
+
+@dataclass
 class EpisodeResult:
     goal: list[float]  #: [m]
     success: bool  #: reached and slip < SLIP_LIMIT, not tipped or fallen

@@ -33,6 +33,7 @@ from typing import Any, cast
 import numpy as np
 
 from cvmpc_ros.errors import CvmpcError, InputError
+from cvmpc_ros.evaluation.metrics import Settling
 from cvmpc_ros.nodes.processes import interrupt, node_command
 
 PERIOD_LIMIT_MS = 22.0  #: [ms] a command period above this is late (the issue's target for p95)
@@ -108,14 +109,19 @@ class GoalWatch:
     period: float = 0.02
     clock_start: float = 1.0  #: [s] robot time of the simulator's reset (its periods start there)
     settle_steps: int = 5
-    goal_tolerance: float = 0.02
-    rest_tolerance: float = 0.02
     slip_max: float = 0.0  #: [m]
-    at_rest: int = 0
-    reached_at: float | None = None  #: [s] robot time of the first period of the at-rest streak
     settled: bool = False
     _k: int = -1
     dist: float = math.nan  #: [m] the tray's distance from the goal at the last period
+    settling: Settling = field(init=False)  #: the at-rest streak (robot-clock times)
+
+    def __post_init__(self) -> None:
+        self.settling = Settling(self.settle_steps)
+
+    @property
+    def reached_at(self) -> float | None:
+        """[s] robot time of the first period of the at-rest streak."""
+        return self.settling.reached_at
 
     def on_joint_state(self, stamp: float, q: np.ndarray, dq: np.ndarray) -> None:
         k = math.floor((stamp - self.clock_start) / self.period + 1e-6)
@@ -125,13 +131,7 @@ class GoalWatch:
         st = self.panda.tray_state(np.asarray(q, dtype=np.float64), np.asarray(dq, dtype=np.float64), np.zeros(len(q)))
         self.dist = float(np.linalg.norm(st["p"] - self.goal))
         speed = math.hypot(float(np.linalg.norm(st["v"])), float(np.linalg.norm(st["w"])))
-        if self.dist < self.goal_tolerance and speed < self.rest_tolerance:
-            self.at_rest += 1
-            if self.reached_at is None:
-                self.reached_at = stamp
-            self.settled = self.at_rest >= self.settle_steps
-        else:
-            self.at_rest, self.reached_at = 0, None
+        self.settled = self.settling.update(self.dist, speed, stamp)
 
     def on_object_pose(self, stamp: float, p: np.ndarray) -> None:
         if stamp > self.t_start:
