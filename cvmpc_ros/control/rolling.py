@@ -104,8 +104,13 @@ class RollingPlanner:
 
     def knot(self, j: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The sent knot of grid index j (before the first: the first; after the last: the last, at rest)."""
-        i = min(max(j - self._k0, 0), self._q.shape[0] - 1)
-        return self._q[i].copy(), self._v[i].copy(), self._a[i].copy()
+        q, v, a = self._knots(j, 1)
+        return q[0], v[0], a[0]
+
+    def _knots(self, j: int, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, dq, ddq), each (n, nq): the sent knots of grid indices j .. j+n-1 (clamped as :meth:`knot`)."""
+        i = np.clip(np.arange(j, j + n) - self._k0, 0, self._q.shape[0] - 1)
+        return self._q[i], self._v[i], self._a[i]
 
     @property
     def at_rest(self) -> bool:
@@ -147,11 +152,10 @@ class RollingPlanner:
         new = None
         res = None
         if not step and self._tail_from <= k + D - 1:
-            n = max(self._q.shape[0] - (k - self._k0), D)
-            q, v, a = (np.stack(x) for x in zip(*(self.knot(j) for j in range(k, k + n)), strict=True))
+            q, v, a = self._knots(k, max(self._q.shape[0] - (k - self._k0), D))
             tail_from = self._tail_from
         else:
-            kq, kv, ka = (np.stack(x) for x in zip(*(self.knot(j) for j in range(k, k + D)), strict=True))
+            kq, kv, ka = self._knots(k, D)
             parts = [(kq, kv, ka)]
             if step:
                 res = self.ctl.step(kq[-1], kv[-1], ka[-1])
@@ -168,7 +172,7 @@ class RollingPlanner:
             if len(tq):
                 parts.append((tq, tv, ta))
             q, v, a = (np.concatenate([p[i] for p in parts]) for i in range(3))
-        if not np.any(v[-1]) or abs(float(np.max(np.abs(v[-1])))) < 1e-9:
+        if float(np.max(np.abs(v[-1]))) < 1e-9:
             v[-1] = 0.0  # exactly at rest (a JTC rejects a last point with |v| > float32 epsilon)
             a[-1] = 0.0
         self._k0, self._q, self._v, self._a = k, q, v, a
