@@ -278,8 +278,11 @@ def test_killed_bridge_halts_and_restart_resumes(graph: Graph) -> None:
     n0 = len(g.diag)
     g.spin_until(lambda: any(d.get("status") in ("moving", "reached") for d in g.diag[n0:]), 60.0,
                  "the controller driving the arm")
+    alive = g.bridge.poll() is None  # it must still be running here (it answered until now)
     g.bridge.send_signal(signal.SIGKILL)
     g.bridge.wait(timeout=5)
+    old_log = g.bridge.stdout.read()  # type: ignore[union-attr]
+    print(f"killed sim_bridge (running before the kill: {alive}), its output:\n{old_log[-4000:]}")
     d = g.wait_status("halted-stale-state", 10.0, bridge=False)
     assert "no joint state" in d["reason"] or "no new joint state" in d["reason"], d
     assert d["level"] == "2"
