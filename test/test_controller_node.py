@@ -24,7 +24,7 @@ from cvmpc_ros.nodes.processes import node_command
 
 REPO = Path(__file__).resolve().parents[1]
 GOAL = (0.45, 0.25, 0.50)  # [m] world
-GOAL_2 = (0.45, -0.15, 0.45)  # [m] after the restart
+GOAL_2 = (0.45, -0.15, 0.45)  # [m] driving to it when the bridge is killed
 TOL = 0.02  # [m] reached / slip limit
 
 
@@ -82,7 +82,9 @@ def test_loop_rejects_goals_brakes_on_stale_states_and_resumes(loop: Any) -> Non
         tk = ok(loop.tick(t, t), t)
     assert loop.status == lp.MOVING and tk.stepped and np.abs(tk.dq).max() > 0.05
     # the states stop: after stale_timeout the loop halts and sends its knots with a stop right after
-    # the committed ones (not the plan), then the same stop again; at rest at its end
+    # the committed ones (not the plan), then the same stop again; at rest at its end. A goal accepted
+    # just before (never active) is dropped with the halt: it must not resume motion later
+    assert loop.on_goal(np.array([0.45, -0.1, 0.5]), "world") == ""
     t += 0.08
     tk = ok(loop.tick(t, t), t)
     assert loop.status == lp.HALTED_STALE and "no new joint state" in loop.reason and not tk.stepped
@@ -273,10 +275,11 @@ def test_goal_reached_without_slip(graph: Graph) -> None:
 @pytest.mark.ros
 def test_killed_bridge_halts_and_restart_resumes(graph: Graph) -> None:
     g = graph
-    # self-contained (also when run alone): the controller is driving the arm when the bridge dies
-    g.send_goal(GOAL)
+    # self-contained (also when run alone): the controller is driving the arm when the bridge dies.
+    # A goal away from the last one ('reached' or 'idle' before), so 'moving' shows it was taken
     n0 = len(g.diag)
-    g.spin_until(lambda: any(d.get("status") in ("moving", "reached") for d in g.diag[n0:]), 60.0,
+    g.send_goal(GOAL_2)
+    g.spin_until(lambda: any(d.get("status") == "moving" for d in g.diag[n0:]), 60.0,
                  "the controller driving the arm")
     alive = g.bridge.poll() is None  # it must still be running here (it answered until now)
     g.bridge.send_signal(signal.SIGKILL)
@@ -293,7 +296,7 @@ def test_killed_bridge_halts_and_restart_resumes(graph: Graph) -> None:
     g.spin_until(lambda: "new goal" in g.diag[-1]["reason"], 60.0, "'waiting for a new goal'")
     assert g.diag[-1]["status"] == "halted-stale-state"
     n_cmd, n_tray = len(g.cmd_stamps), len(g.tray)
-    g.send_goal(GOAL_2)
+    g.send_goal(GOAL)
     g.wait_status("moving", 10.0)
 
     def moved() -> bool:  # the new bridge's tray, 5 cm from the start
@@ -301,7 +304,7 @@ def test_killed_bridge_halts_and_restart_resumes(graph: Graph) -> None:
 
     g.spin_until(moved, 30.0, "the tray moving again")
     assert len(g.cmd_stamps) > n_cmd
-    print(f"resumed: tray moved {np.linalg.norm(g.tray[-1] - p_start) * 1e3:.0f} mm toward {GOAL_2}")
+    print(f"resumed: tray moved {np.linalg.norm(g.tray[-1] - p_start) * 1e3:.0f} mm toward {GOAL}")
 
 
 def test_bench_realtime_period_stats() -> None:

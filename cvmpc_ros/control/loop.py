@@ -228,6 +228,7 @@ class ControlLoop:
         if why and self.latest is not None:
             if self.motion != HALTED_STALE:
                 self.stats.stale_halts += 1
+                self.new_goal = None  # accepted before the halt, never active: it must not resume motion
             self._set_motion(HALTED_STALE, why)
             self.goal = None
         elif not why and self.motion == HALTED_STALE:
