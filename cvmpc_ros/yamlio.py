@@ -1,4 +1,19 @@
-"""Reading YAML config files into typed values, with errors that name the field and the file."""
+"""Reading YAML config files into typed values, with errors that name the field and the file.
+
+A config dataclass declares each numeric field's physical range next to the field with
+:func:`ranged`; :func:`dataclass_from_mapping` checks it when it fills the dataclass from a file,
+and :func:`check_ranges` checks an instance (e.g. after an override from the command line)::
+
+    @dataclass(frozen=True)
+    class GoalCostConfig:
+        weight: float = ranged(100.0, ge=0.0)  #: [1/m] a weight is never negative
+        level_radius: float = ranged(0.1, gt=0.0)  #: [m] divides: 0 is not a radius
+        fraction: float = ranged(0.5, gt=0.0, le=1.0)  #: [-] of a limit: (0, 1]
+        mu: float | None = ranged(None, gt=0.0)  #: None (no value) is not checked
+
+The bounds are ``gt`` / ``ge`` (lower, open / closed) and ``lt`` / ``le`` (upper); the default
+itself must lie in the range (checked when the class is defined).
+"""
 
 from __future__ import annotations
 
@@ -15,6 +30,78 @@ import yaml
 from cvmpc_ros.errors import ConfigError
 
 T = TypeVar("T")
+
+#: the key of a field's :class:`Range` in its ``dataclasses.field`` metadata
+RANGE = "cvmpc_range"
+
+
+@dataclasses.dataclass(frozen=True)
+class Range:
+    """An interval of the numbers: lower bound ``gt`` (open) or ``ge`` (closed), upper ``lt`` / ``le``."""
+
+    gt: float | None = None
+    ge: float | None = None
+    lt: float | None = None
+    le: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.gt is not None and self.ge is not None:
+            raise ValueError("a range has one lower bound: gt or ge")
+        if self.lt is not None and self.le is not None:
+            raise ValueError("a range has one upper bound: lt or le")
+
+    def __contains__(self, v: float) -> builtins.bool:
+        return ((self.gt is None or v > self.gt) and (self.ge is None or v >= self.ge)
+                and (self.lt is None or v < self.lt) and (self.le is None or v <= self.le))
+
+    def __str__(self) -> builtins.str:
+        lo = f"({self.gt:g}" if self.gt is not None else f"[{self.ge:g}" if self.ge is not None else None
+        hi = f"{self.lt:g})" if self.lt is not None else f"{self.le:g}]" if self.le is not None else None
+        if lo is not None and hi is not None:
+            return f"in {lo}, {hi}"
+        if lo is not None:
+            return f"{'>' if self.gt is not None else '>='} {lo[1:]}"
+        if hi is not None:
+            return f"{'<' if self.lt is not None else '<='} {hi[:-1]}"
+        return "any number"
+
+
+def ranged(default: T, *, gt: float | None = None, ge: float | None = None, lt: float | None = None,
+           le: float | None = None) -> T:
+    """A dataclass field holding a number in a range (see the module docstring).
+
+    ``default`` None (an optional number) is allowed and never checked; a default outside the
+    range is a ValueError when the class is defined.
+    """
+    r = Range(gt=gt, ge=ge, lt=lt, le=le)
+    if default is not None and not (isinstance(default, (int, float)) and default in r):
+        raise ValueError(f"default {default!r} is not {r}")
+    return dataclasses.field(default=default, metadata={RANGE: r})  # type: ignore[no-any-return]
+
+
+def field_range(cls: type, name: str) -> Range | None:
+    """The :class:`Range` declared for field ``name`` of dataclass ``cls`` (None: none declared)."""
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        if f.name == name:
+            r = f.metadata.get(RANGE)
+            return r if isinstance(r, Range) else None
+    raise KeyError(name)
+
+
+def check_ranges(cfg: Any, path: str | Path | None = None, prefix: str = "") -> None:
+    """Check every ranged field of the dataclass instance ``cfg``; a value outside its range is a
+    ConfigError naming ``prefix + field`` and ``path``."""
+    for f in dataclasses.fields(cfg):
+        r = f.metadata.get(RANGE)
+        v = getattr(cfg, f.name)
+        if not isinstance(r, Range) or v is None:
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ConfigError(f"expected a number, got {v!r}", path=path, field=prefix + f.name)
+        if not math.isfinite(v):
+            raise ConfigError(f"must be finite, got {v}", path=path, field=prefix + f.name)
+        if v not in r:
+            raise ConfigError(f"must be {r}, got {v}", path=path, field=prefix + f.name)
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:
@@ -142,8 +229,9 @@ def dataclass_from_mapping(cls: type[T], data: Mapping[str, Any] | None, path: s
                            prefix: str = "") -> T:
     """Fill the frozen dataclass ``cls`` from ``data``; absent fields keep their defaults.
 
-    Supports float, int, bool, str and tuple[float, ...] fields. Unknown keys and ill-typed
-    values are ConfigErrors naming ``prefix + key`` and ``path``.
+    Supports float, int, bool, str and tuple[float, ...] fields. Unknown keys, ill-typed values
+    and numbers outside their field's :func:`ranged` range are ConfigErrors naming
+    ``prefix + key`` and ``path``.
     """
     hints = typing.get_type_hints(cls)
     data = data or {}
@@ -177,6 +265,8 @@ def dataclass_from_mapping(cls: type[T], data: Mapping[str, Any] | None, path: s
         else:
             kw[key] = f.raw(key)
     try:
-        return cls(**kw)
+        cfg = cls(**kw)
     except (TypeError, ValueError) as exc:
         raise ConfigError(str(exc), path=path, field=prefix.rstrip(".") or None) from exc
+    check_ranges(cfg, path, prefix)
+    return cfg
