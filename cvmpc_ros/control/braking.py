@@ -35,16 +35,19 @@ import torch
 
 from cvmpc_ros.control.friction import GRAVITY
 from cvmpc_ros.robot.kinematics import TrayState
+from cvmpc_ros.yamlio import ranged
 
 
 @dataclass(frozen=True)
 class BrakingConfig:
     """Section ``braking`` of a controller file."""
 
-    acceleration_fraction: float = 0.5  #: [-] of the joint acceleration limits
-    jerk_fraction: float = 0.5  #: [-] of the joint jerk limits
-    mu: float = 0.2  #: [-] friction bound of the tray check where the controller has no object model
-    max_duration: float = 2.0  #: [s] the longest stop tried
+    acceleration_fraction: float = ranged(0.5, gt=0.0, le=1.0)  #: [-] of the joint acceleration limits
+    jerk_fraction: float = ranged(0.5, gt=0.0, le=1.0)  #: [-] of the joint jerk limits
+    #: [-] friction bound of the tray check where the controller has no object model; (0, 2]: a
+    #: Coulomb coefficient above 2 is beyond any tray and object (rubber on rubber is about 1)
+    mu: float = ranged(0.2, gt=0.0, le=2.0)
+    max_duration: float = ranged(2.0, gt=0.0, le=10.0)  #: [s] the longest stop tried (>= rollout.dt)
 
 
 #: [periods] the durations tried (cut at ``max_duration``)

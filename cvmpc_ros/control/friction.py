@@ -33,15 +33,17 @@ import torch
 from cvmpc_ros.control.vector_ops import norm
 from cvmpc_ros.objects import ObjectSpec
 from cvmpc_ros.robot.kinematics import TrayState
+from cvmpc_ros.yamlio import ranged
 
 GRAVITY = 9.81  #: [m/s^2]
 
 
 @dataclass(frozen=True)
 class FrictionModelConfig:
-    contact_inset: float = 0.005  #: [m] contact points shrunk towards the footprint centre
-    mu_margin: float = 0.0  #: [-] the model uses mu * (1 - mu_margin)
-    rim_points: int = 8  #: [-] contact points on a cylinder's rim
+    contact_inset: float = ranged(0.005, ge=0.0)  #: [m] contact points shrunk towards the footprint centre
+    mu_margin: float = ranged(0.0, ge=0.0, lt=1.0)  #: [-] the model uses mu * (1 - mu_margin): 1 leaves no friction
+    #: [-] contact points on a cylinder's rim (>= 3: fewer span no area, so no tipping torque)
+    rim_points: int = ranged(8, ge=3)
     distribution: str = "proportional"  #: 'proportional' or 'pinv' (the paper's G^+ w)
 
 

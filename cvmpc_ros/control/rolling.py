@@ -36,6 +36,7 @@ import numpy as np
 
 from cvmpc_ros.control.braking import BrakingTail
 from cvmpc_ros.control.joint_trajectory import JointTrajectory, rolling, sample
+from cvmpc_ros.yamlio import ranged
 
 if TYPE_CHECKING:  # the controller builds its planner: a runtime import would be circular
     from cvmpc_ros.control.controller import StepResult, WaiterController
@@ -45,8 +46,10 @@ if TYPE_CHECKING:  # the controller builds its planner: a runtime import would b
 class RollingConfig:
     """Section ``rolling`` of a controller file."""
 
-    commit_periods: int = 4  #: [-] D: knots each message repeats from the previous one (from its period's start)
-    plan_periods: int = 4  #: [-] knots of the optimizer's plan after the new one, before the tail
+    #: [-] D: knots each message repeats from the previous one (from its period's start); >= 2: the
+    #: running segment's two ends
+    commit_periods: int = ranged(4, ge=2)
+    plan_periods: int = ranged(4, ge=0)  #: [-] knots of the optimizer's plan after the new one (< the horizon)
 
 
 @dataclass

@@ -23,6 +23,7 @@ import numpy as np
 
 from cvmpc_ros.errors import InputError
 from cvmpc_ros.robot.config import JointLimits
+from cvmpc_ros.yamlio import ranged
 
 #: [1/s] near a position limit the velocity is at most this times the room left
 APPROACH_GAIN = 5.0
@@ -30,11 +31,14 @@ APPROACH_GAIN = 5.0
 
 @dataclass(frozen=True)
 class SafetyConfig:
-    dt: float = 0.02  #: [s] control period
-    position_margin: float = 0.05  #: [rad] inside the URDF position limits
-    velocity_fraction: float = 0.95  #: [-] of the datasheet velocity limit
-    acceleration_fraction: float = 1.0  #: [-] of the datasheet acceleration limit
-    jerk_fraction: float = 1.0  #: [-] of the datasheet jerk limit
+    """Section ``safety`` of a controller file. A fraction of a datasheet limit is in (0, 1]: above
+    1 exceeds the datasheet, 0 would forbid all motion."""
+
+    dt: float = ranged(0.02, gt=0.0)  #: [s] control period (= the controller's ``rollout.dt``)
+    position_margin: float = ranged(0.05, ge=0.0)  #: [rad] inside the URDF position limits (0: at them)
+    velocity_fraction: float = ranged(0.95, gt=0.0, le=1.0)  #: [-] of the datasheet velocity limit
+    acceleration_fraction: float = ranged(1.0, gt=0.0, le=1.0)  #: [-] of the datasheet acceleration limit
+    jerk_fraction: float = ranged(1.0, gt=0.0, le=1.0)  #: [-] of the datasheet jerk limit
 
 
 @dataclass(frozen=True)

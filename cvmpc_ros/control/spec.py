@@ -28,23 +28,25 @@ from cvmpc_ros.control.safety import SafetyConfig
 from cvmpc_ros.errors import ConfigError
 from cvmpc_ros.mpc.optimizer import MPPIConfig
 from cvmpc_ros.paths import available_names, resolve_named
-from cvmpc_ros.yamlio import Fields, dataclass_from_mapping, load_yaml
+from cvmpc_ros.yamlio import Fields, dataclass_from_mapping, load_yaml, ranged
 
 
 @dataclass(frozen=True)
 class RolloutConfig:
-    dt: float = 0.02  #: [s] control period = first step of the horizon
-    n_uniform: int = 10  #: [-] steps of length dt before the steps grow
-    dt_max: float = 0.1  #: [s] length of the last step
-    reanchor_tolerance: float = 0.05  #: [rad] re-start rollouts from the measured q beyond this
+    dt: float = ranged(0.02, gt=0.0)  #: [s] control period = first step of the horizon
+    #: [-] steps of length dt before the steps grow (>= 1: the first step is the control period)
+    n_uniform: int = ranged(10, ge=1)
+    dt_max: float = ranged(0.1, gt=0.0)  #: [s] length of the last step (>= dt: the steps grow)
+    #: [rad] re-start rollouts from the measured q beyond this (0: at every step)
+    reanchor_tolerance: float = ranged(0.05, ge=0.0)
 
 
 @dataclass(frozen=True)
 class NominalObject:
     """Overrides of the object's properties in the controller's model (None: the true value)."""
 
-    mu: float | None = None  #: [-]
-    mass: float | None = None  #: [kg]
+    mu: float | None = ranged(None, gt=0.0)  #: [-]
+    mass: float | None = ranged(None, gt=0.0)  #: [kg]
 
 
 @dataclass(frozen=True)

@@ -137,6 +137,8 @@ class MPPIConfig:
         for i, s in enumerate(stds):
             if isinstance(s, bool) or not isinstance(s, (int, float)) or not (math.isfinite(s) and s > 0):
                 raise bad("init_std", f"entry {i} must be a finite number > 0, got {s!r}")
+        if self.min_std > min(stds):  # a floor above the start: reset() would undercut it
+            raise bad("min_std", f"must be <= init_std {min(stds)} (the std's floor), got {self.min_std}")
         if self.noise not in NOISE_KINDS:
             raise bad("noise", f"'{self.noise}' is not one of {', '.join(NOISE_KINDS)}")
         if self.shift_fill not in SHIFT_FILLS:

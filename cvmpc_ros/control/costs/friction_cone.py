@@ -9,11 +9,12 @@ import torch
 
 from cvmpc_ros.control.friction import FrictionConeModel
 from cvmpc_ros.control.trajectory import RolloutTrajectory
+from cvmpc_ros.yamlio import ranged
 
 
 @dataclass(frozen=True)
 class FrictionConeCostConfig:
-    weight: float = 1000.0  #: [-] on the violation (in units of the object's weight)
+    weight: float = ranged(1000.0, ge=0.0)  #: [-] on the violation (in units of the object's weight)
     squared: bool = False  #: penalise violation^2 instead of violation
 
 

@@ -9,15 +9,16 @@ import torch
 
 from cvmpc_ros.control.trajectory import RolloutTrajectory
 from cvmpc_ros.control.vector_ops import norm
+from cvmpc_ros.yamlio import ranged
 
 
 @dataclass(frozen=True)
 class GoalCostConfig:
-    weight: float = 100.0  #: [1/m] on ||p - goal||
-    terminal_weight: float = 0.0  #: [1/m] extra weight on the last step's distance
-    level_weight: float = 0.0  #: [-] on (1 - cos tilt) within ``level_radius`` of the goal
-    level_radius: float = 0.1  #: [m]
-    rest_weight: float = 0.0  #: [s/m] on ||[v; w]|| within ``level_radius`` of the goal
+    weight: float = ranged(100.0, ge=0.0)  #: [1/m] on ||p - goal||
+    terminal_weight: float = ranged(0.0, ge=0.0)  #: [1/m] extra weight on the last step's distance
+    level_weight: float = ranged(0.0, ge=0.0)  #: [-] on (1 - cos tilt) within ``level_radius`` of the goal
+    level_radius: float = ranged(0.1, gt=0.0)  #: [m] (> 0: the ramp divides by it)
+    rest_weight: float = ranged(0.0, ge=0.0)  #: [s/m] on ||[v; w]|| within ``level_radius`` of the goal
 
 
 class GoalCost:

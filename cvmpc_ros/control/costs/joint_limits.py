@@ -8,14 +8,15 @@ from typing import ClassVar
 import torch
 
 from cvmpc_ros.control.trajectory import RolloutTrajectory
+from cvmpc_ros.yamlio import ranged
 
 
 @dataclass(frozen=True)
 class JointLimitCostConfig:
-    weight: float = 1000.0  #: [-] on the summed squared excess
-    position_margin: float = 0.1  #: [rad] inside the URDF limits
-    velocity_fraction: float = 0.9  #: [-] of the datasheet velocity limit
-    acceleration_fraction: float = 1.0  #: [-] of the datasheet acceleration limit
+    weight: float = ranged(1000.0, ge=0.0)  #: [-] on the summed squared excess
+    position_margin: float = ranged(0.1, ge=0.0)  #: [rad] inside the URDF limits (0: at them)
+    velocity_fraction: float = ranged(0.9, gt=0.0, le=1.0)  #: [-] of the datasheet velocity limit
+    acceleration_fraction: float = ranged(1.0, gt=0.0, le=1.0)  #: [-] of the datasheet acceleration limit
 
 
 class JointLimitCost:

@@ -8,12 +8,14 @@ from typing import ClassVar
 import torch
 
 from cvmpc_ros.control.trajectory import RolloutTrajectory
+from cvmpc_ros.yamlio import ranged
 
 
 @dataclass(frozen=True)
 class ManipulabilityCostConfig:
-    weight: float = 30.0  #: [-]
-    threshold: float = 0.05  #: [m^3 rad^3] Yoshikawa measure below which it costs
+    weight: float = ranged(30.0, ge=0.0)  #: [-]
+    #: [m^3 rad^3] Yoshikawa measure below which it costs (> 0: the measure is >= 0, so 0 never costs)
+    threshold: float = ranged(0.05, gt=0.0)
 
 
 class ManipulabilityCost:

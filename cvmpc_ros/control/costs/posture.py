@@ -8,11 +8,12 @@ from typing import ClassVar
 import torch
 
 from cvmpc_ros.control.trajectory import RolloutTrajectory
+from cvmpc_ros.yamlio import ranged
 
 
 @dataclass(frozen=True)
 class PostureCostConfig:
-    weight: float = 1.0  #: [1/rad^2]
+    weight: float = ranged(1.0, ge=0.0)  #: [1/rad^2]
 
 
 class PostureCost:

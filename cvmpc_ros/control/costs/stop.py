@@ -8,12 +8,14 @@ from typing import ClassVar
 import torch
 
 from cvmpc_ros.control.trajectory import RolloutTrajectory
+from cvmpc_ros.yamlio import ranged
 
 
 @dataclass(frozen=True)
 class StopCostConfig:
-    weight: float = 100.0  #: [-] on the squared excess velocity
-    acceleration_fraction: float = 0.5  #: [-] of the acceleration limit assumed for braking
+    weight: float = ranged(100.0, ge=0.0)  #: [-] on the squared excess velocity
+    #: [-] of the acceleration limit assumed for braking: (0, 1], no braking beyond the limit
+    acceleration_fraction: float = ranged(0.5, gt=0.0, le=1.0)
 
 
 class StopCost:

@@ -9,14 +9,15 @@ import torch
 
 from cvmpc_ros.control.trajectory import RolloutTrajectory
 from cvmpc_ros.control.vector_ops import norm
+from cvmpc_ros.yamlio import ranged
 
 
 @dataclass(frozen=True)
 class TrayVelocityCostConfig:
-    weight: float = 0.0  #: [s^2/m^2] on ||v||^2
-    limit_weight: float = 1000.0  #: [-] on the squared excess over the Cartesian limits
-    linear_limit: float = 1.5  #: [m/s]
-    angular_limit: float = 2.2  #: [rad/s]
+    weight: float = ranged(0.0, ge=0.0)  #: [s^2/m^2] on ||v||^2
+    limit_weight: float = ranged(1000.0, ge=0.0)  #: [-] on the squared excess over the Cartesian limits
+    linear_limit: float = ranged(1.5, gt=0.0)  #: [m/s] (> 0: a limit of 0 forbids moving the tray at all)
+    angular_limit: float = ranged(2.2, gt=0.0)  #: [rad/s] (> 0: likewise)
 
 
 class TrayVelocityCost:
@@ -35,7 +36,7 @@ class TrayVelocityCost:
 
 @dataclass(frozen=True)
 class OrientationCostConfig:
-    weight: float = 0.0  #: [-] on (1 - cos tilt), tilt = angle(tray normal, world z)
+    weight: float = ranged(0.0, ge=0.0)  #: [-] on (1 - cos tilt), tilt = angle(tray normal, world z)
 
 
 class OrientationCost:

@@ -22,23 +22,25 @@ from cvmpc_ros.control.trajectory import RolloutTrajectory
 from cvmpc_ros.errors import ConfigError
 from cvmpc_ros.learning.ensemble import ValueEnsemble
 from cvmpc_ros.learning.observations import obs_index
+from cvmpc_ros.yamlio import ranged
 
 PESSIMISM = ("isp", "pwp")
 
 
 @dataclass(frozen=True)
 class ValueEnsembleCostConfig:
-    weight: float = 1.0  #: [-] on G_pess
-    lam: float = 20.0  #: [cost] pessimism temperature lambda (> 0)
-    members: int = 0  #: [-] first K members used (0: all of the model's)
+    weight: float = ranged(1.0, ge=0.0)  #: [-] on G_pess
+    lam: float = ranged(20.0, gt=0.0)  #: [cost] pessimism temperature lambda (divides the returns)
+    members: int = ranged(0, ge=0)  #: [-] first K members used (0: all of the model's)
     pessimism: str = "isp"  #: 'isp' (paper default) or 'pwp' (ablation)
-    gamma: float = 0.0  #: [-] discount of the H-step return (0: the model's training gamma)
-    stride: int = 1  #: [-] query V at every stride-th horizon step, weighted by stride (cost / stride)
-    chunk: int = 512  #: [-] states per batched ensemble pass (cache-sized chunks are fastest)
+    #: [-] discount of the H-step return, in (0, 1] like any discount (0: the model's training gamma)
+    gamma: float = ranged(0.0, ge=0.0, le=1.0)
+    stride: int = ranged(1, ge=1)  #: [-] query V at every stride-th horizon step, weighted by stride (cost / stride)
+    chunk: int = ranged(512, ge=1)  #: [-] states per batched ensemble pass (cache-sized chunks are fastest)
     model: str = ""  #: model path ('' = the shipped default)
     obs: str = ""  #: the observation set the controller expects ('' = whatever the model has)
     kind: str = "value_ensemble"  #: the model kind: 'value_ensemble' or 'cost_ensemble'
-    threads: int = 0  #: [-] torch threads for the ensemble pass only (0: the process's setting).
+    threads: int = ranged(0, ge=0)  #: [-] torch threads for the ensemble pass only (0: the process's setting).
     #: The MPC's many small kernels run fastest on 1 thread, the ensemble's matmuls on 2.
 
 
