@@ -17,11 +17,13 @@ class ConfigError(CvmpcError):
     """A configuration file or value is invalid.
 
     Attributes:
+        message: what is wrong, without the field and the file.
         path: the file the value came from (None for values given in code).
         field: dotted name of the offending field (None when the whole file is wrong).
     """
 
     def __init__(self, message: str, *, path: str | Path | None = None, field: str | None = None):
+        self.message = message
         self.path = None if path is None else Path(path)
         self.field = field
         where = []

@@ -71,9 +71,10 @@ def resolve_named(kind: str, subdir: str, name_or_path: str | os.PathLike[str]) 
 
 
 def available_names(subdir: str) -> list[str]:
-    """Names (file stems) of the YAML files in ``config/<subdir>``."""
+    """Names (file stems) of the YAML files in ``config/<subdir>``; a name starting with ``_`` is a
+    shared part of the others (e.g. ``controllers/_base.yaml``), not one of them, and is left out."""
     try:
         d = config_dir() / subdir
     except NotFoundError:
         return []
-    return sorted(f.stem for f in d.glob("*.yaml"))
+    return sorted(f.stem for f in d.glob("*.yaml") if not f.stem.startswith("_"))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -40,14 +42,43 @@ def test_rollout_integrates_linear_acceleration_ramps_exactly(panda) -> None:  #
     assert all(v.shape == (3, r.horizon) and bool(torch.isfinite(v).all()) for v in terms.values())
 
 
-def test_every_shipped_controller_loads() -> None:
-    names = controller_names()
-    assert {"mpc-friction", "mpc-biased", "mpc-orientation", "mpc-goal"} <= set(names)
-    for n in names:
-        spec = load_controller_spec(n)
-        assert spec.mppi.num_particles >= 1 and spec.description
+#: The cost terms every shipped controller builds and their nonzero weights (the fields ``weight``
+#: and ``*_weight``), on top of which each has its own below. A change to a controller file, its
+#: base or the loader that turns a term on or off or moves a weight fails this table: update it
+#: on purpose.
+COMMON_TERMS = {
+    "goal": {"weight": 100.0, "terminal_weight": 300.0, "level_weight": 2000.0, "rest_weight": 50.0},
+    "joint_limits": {"weight": 1000.0},
+    "stop": {"weight": 100.0},
+    "manipulability": {"weight": 30.0},
+    "posture": {"weight": 0.02},
+    "tray_velocity": {"limit_weight": 1000.0},
+}
+OWN_TERMS = {
+    "cvmpc": {"value_ensemble": {"weight": 10.0}},
+    "cvmpc-pwp": {"value_ensemble": {"weight": 10.0}},
+    "mpc-biased": {"friction_cone": {"weight": 2000.0}},
+    "mpc-friction": {"friction_cone": {"weight": 2000.0}},
+    "mpc-goal": {},
+    "mpc-learned-cost": {"value_ensemble": {"weight": 100.0}},
+    "mpc-orientation": {"orientation": {"weight": 5000.0}},
+}
+
+
+def test_every_shipped_controller_builds_its_cost_terms(panda) -> None:  # type: ignore[no-untyped-def]
+    """The terms each shipped controller actually builds (by their ``name``), with their weights."""
+    assert controller_names() == sorted(OWN_TERMS)
+    for n in controller_names():
+        ctrl = make_controller(n, "cube", panda=panda)
+        built = {c.name: {f.name: getattr(c.cfg, f.name) for f in dataclasses.fields(c.cfg)  # type: ignore[attr-defined]
+                          if (f.name == "weight" or f.name.endswith("_weight")) and getattr(c.cfg, f.name)}
+                 for c in ctrl.rollout.costs}
+        assert len(built) == len(ctrl.rollout.costs), n  # one term of each name
+        assert built == {**COMMON_TERMS, **OWN_TERMS[n]}, n
+        assert ctrl.spec.description, n
     assert load_controller_spec("mpc-biased").nominal.mu == 0.6
-    assert load_controller_spec("mpc-goal").friction_cone is None
+    assert load_controller_spec("mpc-friction").nominal.mu is None
+    assert load_controller_spec("cvmpc-pwp").value_ensemble.pessimism == "pwp"  # type: ignore[union-attr]
 
 
 def test_bad_inputs(panda, tmp_path) -> None:  # type: ignore[no-untyped-def]

@@ -1,25 +1,6 @@
 description: >-
   Conservative Value MPC (paper Eq. 2, initial-state pessimism): the STORM-style MPC of the baselines with no object model, plus the pessimistic return of a value ensemble learned from demonstrations.
-mppi:
-  num_particles: 200
-  horizon: 20
-  gamma: 0.98
-  beta: 5.0
-  step_size_mean: 0.9
-  step_size_cov: 0.1        # adapt the std: large while moving, small for the final approach
-  init_std: 1.5             # [rad/s^2] sampling std of the joint accelerations
-  min_std: 0.05             # [rad/s^2]
-  noise: halton_bspline
-  num_knots: 4
-  null_act_frac: 0.01
-  num_best_keep: 1
-rollout: {dt: 0.02, n_uniform: 10, dt_max: 0.1}
-goal: {weight: 100.0, terminal_weight: 300.0, level_weight: 2000.0, level_radius: 0.1, rest_weight: 50.0}
-joint_limits: {weight: 1000.0, position_margin: 0.1, velocity_fraction: 0.9}
-stop: {weight: 100.0, acceleration_fraction: 0.5}
-manipulability: {weight: 30.0, threshold: 0.04}
-posture: {weight: 0.02}
-tray_velocity: {limit_weight: 1000.0, linear_limit: 1.2, angular_limit: 2.0}
+base: _base
 value_ensemble:
   model: ""                 # empty: the shipped default (config/models/cvmpc_cube); a path overrides
   obs: vel_acc_rot          # the observation set this controller expects; a model on another is refused
