@@ -26,30 +26,57 @@ def fails(r: dict) -> str:  # type: ignore[type-arg]
     return ", ".join(f"{k} {v}" for k, v in r["failures"].items()) or "-"
 
 
+def distribution(r: dict) -> dict:  # type: ignore[type-arg]
+    """The run's medians and tails (cvmpc_ros.evaluation.metrics.distribution): the JSON's own, or
+    computed from its episodes for one written before they existed (needs the package: the venv)."""
+    if "distribution" in r:
+        return r["distribution"]  # type: ignore[no-any-return]
+    try:
+        sys.path.insert(0, str(root.parent))
+        from cvmpc_ros.evaluation.runner import summary_distribution
+    except ImportError:
+        return {}
+    return summary_distribution(r)
+
+
+def num(d: dict, k: str, digits: int = 2) -> str:  # type: ignore[type-arg]
+    x = d.get(k, math.nan)
+    return "-" if x is None or math.isnan(x) else f"{x:.{digits}f}"
+
+
 def metrics_table(folder: Path) -> None:
-    print("| controller | success % | α_max [deg] | ‖v‖_max [m/s] | ‖ω‖_max [rad/s] | time to goal [s] | failures |")
-    print("|---|---|---|---|---|---|---|")
+    """The paper's metrics (mean ± sem over successful episodes), then the time to goal's median and
+    95th percentile, the median of time / t_min (the goal's friction-limited minimum time: rest to
+    rest on the straight line, |a| <= mu g with the object's true mu) and the peak speed's median /
+    max, all over successful episodes."""
+    print("| controller | success % | α_max [deg] | ‖v‖_max [m/s] | ‖ω‖_max [rad/s] | time to goal [s] | failures "
+          "| time median [s] | time p95 [s] | time / t_min | peak ‖v‖ median / max [m/s] |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for name in ORDER:
         r = load(folder / f"{name}-cube.json")
         if r is None:
             continue
-        m = r["metrics"]
+        m, q = r["metrics"], distribution(r)
         print(f"| `{name}` | {100 * r['success_rate']:.1f} | {ms(m, 'alpha_max_deg')} | {ms(m, 'v_max')} "
-              f"| {ms(m, 'omega_max')} | {ms(m, 'time_s')} | {fails(r)} |")
+              f"| {ms(m, 'omega_max')} | {ms(m, 'time_s')} | {fails(r)} | {num(q, 'time_s_median')} "
+              f"| {num(q, 'time_s_p95')} | {num(q, 'time_ratio_median')} "
+              f"| {num(q, 'v_max_median')} / {num(q, 'v_max_max')} |")
 
 
 def heldout() -> None:
     rows = [("mpc-friction", "`mpc-friction`"), ("cvmpc-lam2-w10", "`cvmpc` (λ 2, weight 10, shipped)"),
             ("cvmpc-pwp-lam2-w10", "`cvmpc-pwp` (λ 2, weight 10)"), ("cvmpc-lam20-w100", "`cvmpc` (λ 20, weight 100)")]
-    print("| controller (seed 1) | success % | failures | ‖v‖_max [m/s] | time to goal [s] |")
-    print("|---|---|---|---|---|")
+    print("| controller (seed 1) | success % | failures | ‖v‖_max [m/s] | time to goal [s] | time median / p95 [s] "
+          "| time / t_min | peak ‖v‖ median / max [m/s] |")
+    print("|---|---|---|---|---|---|---|---|")
     for key, label in rows:
         r = load(root / f"heldout-seed1-{key}-cube.json")
         if r is None:
             continue
-        m = r["metrics"]
+        m, q = r["metrics"], distribution(r)
         print(f"| {label} | {100 * r['success_rate']:.1f} | {fails(r)} | {m['v_max']['mean']:.2f} "
-              f"| {m['time_s']['mean']:.2f} |")
+              f"| {m['time_s']['mean']:.2f} | {num(q, 'time_s_median')} / {num(q, 'time_s_p95')} "
+              f"| {num(q, 'time_ratio_median')} | {num(q, 'v_max_median')} / {num(q, 'v_max_max')} |")
 
 
 def mcnemar(b: int, c: int) -> float:

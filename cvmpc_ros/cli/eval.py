@@ -18,9 +18,13 @@ def register(sub: Any) -> None:
             "Run CONTROLLER for --episodes episodes to random goals in the workspace box "
             "(config/workspace.yaml, goals drawn from --seed) and report the paper's metrics: "
             "success rate, and over successful episodes the max tilt, max ||v|| and max ||w|| "
-            "as mean +- standard error, plus slip, time to goal and MPC step time. An episode "
-            "succeeds when the tray is within 2 cm of the goal with ||[v; w]|| < 0.02 and the "
-            "object slipped < 2 cm (and did not tip or fall)."
+            "as mean +- standard error, plus slip, time to goal and MPC step time; and the time to "
+            "goal against the goal's friction-limited minimum time t_min = 2 sqrt(d / (mu g)) (rest "
+            "to rest on the straight line of length d from the tray's start, level tray, the "
+            "simulated object's true mu): median and 95th percentile of the time, median time / "
+            "t_min, median and max peak speed, over the successful episodes. A line per episode as "
+            "it finishes. An episode succeeds when the tray is within 2 cm of the goal with "
+            "||[v; w]|| < 0.02 and the object slipped < 2 cm (and did not tip or fall)."
         ),
     )
     p.add_argument("--controller", required=True, help="name in config/controllers/ or a YAML path")
@@ -53,6 +57,18 @@ def _fmt(m: dict[str, float], digits: int = 2) -> str:
     return f"{m['mean']:.{digits}f} ± {m['sem']:.{digits}f}"
 
 
+def _num(x: float, digits: int = 2) -> str:
+    return "-" if math.isnan(x) else f"{x:.{digits}f}"
+
+
+def episode_line(i: int, r: Any) -> str:
+    """One finished episode (an :class:`~cvmpc_ros.evaluation.metrics.EpisodeResult`) as a line."""
+    outcome = "ok" if r.success else (r.failure or "failed")
+    t = f"{r.time_s:.2f} s" if r.reached else f"- (limit {r.time_s:g} s)"
+    return (f"episode {i:3d}: {outcome:<7} time {t}, t_min {_num(r.t_min_s)} s, ratio {_num(r.time_ratio)}, "
+            f"tilt {r.alpha_max_deg:.1f} deg, |v|max {r.v_max:.2f} m/s, slip {r.slip_m * 1e3:.1f} mm")
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -78,9 +94,10 @@ def run(args: argparse.Namespace) -> int:
     bar = tqdm(total=args.episodes, desc=f"eval {args.controller}", unit="ep", file=sys.stderr)
     n_ok = 0
 
-    def progress(_i: int, r: Any) -> None:
+    def progress(i: int, r: Any) -> None:
         nonlocal n_ok
         n_ok += int(r.success)
+        bar.write(episode_line(i, r), file=sys.stdout)
         bar.update(1)
         bar.set_postfix(success=f"{n_ok}/{bar.n}")
 
@@ -88,13 +105,18 @@ def run(args: argparse.Namespace) -> int:
     bar.close()
     m = summary["metrics"]
     rate = summary["success_rate"]
-    assert isinstance(m, dict) and isinstance(rate, float)
+    q = summary["distribution"]
+    assert isinstance(m, dict) and isinstance(rate, float) and isinstance(q, dict)
     rows = [
         ("controller", str(args.controller)), ("object", f"{obj.name} (mu {obj.mu})"),
         ("episodes", f"{len(episodes)} (seed {args.seed}, start {args.start})"),
         ("success", f"{100 * rate:.1f} %  failures: {summary['failures'] or '-'}"),
         ("alpha_max [deg]", _fmt(m["alpha_max_deg"])), ("||v||_max [m/s]", _fmt(m["v_max"])),
         ("||w||_max [rad/s]", _fmt(m["omega_max"])), ("time to goal [s]", _fmt(m["time_s"])),
+        ("time median / p95 [s]", f"{_num(q['time_s_median'])} / {_num(q['time_s_p95'])}"),
+        ("time / t_min median", f"{_num(q['time_ratio_median'])}  (p95 {_num(q['time_ratio_p95'])}, "
+                                f"t_min median {_num(q['t_min_s_median'])} s)"),
+        ("peak ||v|| median / max", f"{_num(q['v_max_median'])} / {_num(q['v_max_max'])} m/s"),
         ("slip (all) [mm]", _fmt({k: v * 1e3 for k, v in m["slip_m"].items()}, 1)),
         ("MPC step [ms]", _fmt(m["step_ms"], 1)),
     ]

@@ -7,6 +7,7 @@ and simulator per call) and :class:`GoalJudge` (one goal's metrics and end)."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -17,7 +18,14 @@ import torch
 from cvmpc_ros.control.controller import WaiterController
 from cvmpc_ros.control.loop import ControlLoop, LoopConfig, Tick
 from cvmpc_ros.errors import InputError
-from cvmpc_ros.evaluation.metrics import GOAL_TOLERANCE, REST_TOLERANCE, SLIP_LIMIT, EpisodeResult, Settling
+from cvmpc_ros.evaluation.metrics import (
+    GOAL_TOLERANCE,
+    REST_TOLERANCE,
+    SLIP_LIMIT,
+    EpisodeResult,
+    Settling,
+    min_time_rest_to_rest,
+)
 from cvmpc_ros.objects import ObjectSpec
 from cvmpc_ros.robot.kinematics import TrayKinematics, tilt_angle
 from sim_bridge.simulator import CLOCK_START
@@ -34,6 +42,20 @@ class StepRecord:
     tick: Tick | None  #: the period's message and its newest knot's tray state (None: nothing sent)
     result: Any  #: the simulator's StepResult at the period's end (time, q, dq, slip, poses, ...)
     time: float  #: [s] robot time of the period's start (= the message's send time)
+
+
+def min_times(controller: WaiterController, sim: Simulator, p_start: np.ndarray, goal: np.ndarray
+              ) -> tuple[float, float]:
+    """The goal's references [s]: (friction-limited, and with the controller's tray speed limit)
+    minimum time of the straight line ``p_start`` -> ``goal`` from rest to rest
+    (:func:`~cvmpc_ros.evaluation.metrics.min_time_rest_to_rest`), ``a_max`` = mu g of the object
+    the simulator simulates (its true mu, whatever the controller believes) and its gravity; the
+    speed limit is ``tray_velocity.linear_limit`` of the controller's spec (none: the first)."""
+    d = float(np.linalg.norm(np.asarray(goal, dtype=np.float64) - np.asarray(p_start, dtype=np.float64)))
+    a_max = float(sim.object.mu) * float(sim.physics.gravity)
+    tv = controller.spec.tray_velocity
+    return (min_time_rest_to_rest(d, a_max),
+            min_time_rest_to_rest(d, a_max, None if tv is None else float(tv.linear_limit)))
 
 
 class _Clocked:
@@ -101,6 +123,7 @@ class GoalJudge:
     settle_steps: int = 5
     keep_trace: bool = False
     t_start: float = 0.0  #: [s] simulation time of the goal's start (times are reported from it)
+    t_min: tuple[float, float] = (math.nan, math.nan)  #: [s] the goal's :func:`min_times`
     alpha_max: float = 0.0
     v_max: float = 0.0
     w_max: float = 0.0
@@ -152,6 +175,7 @@ class GoalJudge:
             alpha_max_deg=self.alpha_max, v_max=self.v_max, omega_max=self.w_max, failure=self.failure,
             step_ms=float(np.median(self.step_ms)) if self.step_ms else 0.0,
             trace=self.trace if self.keep_trace else {},
+            t_min_s=self.t_min[0], t_min_vlim_s=self.t_min[1],
         )
 
 
@@ -166,7 +190,8 @@ def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, g
     the reset."""
     run = LockstepRun(controller, sim, obj, start=start, seed=seed)
     run.set_goal(goal)
-    judge = GoalJudge(goal, settle_steps=settle_steps, keep_trace=keep_trace)
+    judge = GoalJudge(goal, settle_steps=settle_steps, keep_trace=keep_trace,
+                      t_min=min_times(controller, sim, run.res.tray_pos, goal))
     for k in range(round(time_limit / controller.dt)):
         tk, t = run.period()
         if on_step is not None:

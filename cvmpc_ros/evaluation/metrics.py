@@ -1,5 +1,6 @@
 """The paper's metrics (Sec. V): success, and over successful episodes mean +- standard error of
-the maximum tilt angle, linear and angular tray speed."""
+the maximum tilt angle, linear and angular tray speed; beside them the time to goal against the
+friction-limited minimum time of the goal (:func:`min_time_rest_to_rest`)."""
 
 from __future__ import annotations
 
@@ -12,6 +13,38 @@ import numpy as np
 GOAL_TOLERANCE = 0.02  #: [m] tray within this of the goal
 REST_TOLERANCE = 0.02  #: [-] ||[v; w]|| below this (m/s and rad/s combined)
 SLIP_LIMIT = 0.02  #: [m] object displacement on the tray that fails an episode
+
+
+def min_time_rest_to_rest(distance: float, a_max: float, v_max: float | None = None) -> float:
+    """[s] The minimum time to move ``distance`` [m] along a straight line from rest to rest with
+    the acceleration bounded by ``a_max`` [m/s^2] (and the speed by ``v_max`` [m/s], if given).
+
+    The optimum is bang-bang: full acceleration to the midpoint, full deceleration after it,
+    ``t = 2 sqrt(d / a_max)`` (peak speed ``sqrt(d a_max)``). With a speed limit below that peak
+    (``d > v_max^2 / a_max``) it is bang-coast-bang: accelerate to ``v_max``, coast, brake,
+    ``t = d / v_max + v_max / a_max``.
+
+    As the reference of an episode, ``a_max = mu g`` with the object's true friction coefficient:
+    a level tray holds the object while the horizontal acceleration stays within ``mu g``, so no
+    controller moves the object over that distance faster without it slipping. It is a bound of
+    the horizontal motion; a goal with a height change is treated as the same straight line
+    (the vertical acceleration, which changes the normal force, is ignored), and the arm's own
+    limits (joint speeds, jerk) are not part of it.
+
+    Raises:
+        ValueError: a negative distance, a non-positive ``a_max`` or ``v_max``.
+    """
+    d, a = float(distance), float(a_max)
+    if not d >= 0.0:
+        raise ValueError(f"distance must be >= 0, got {distance}")
+    if not a > 0.0:
+        raise ValueError(f"a_max must be > 0, got {a_max}")
+    if v_max is not None and not float(v_max) > 0.0:
+        raise ValueError(f"v_max must be > 0, got {v_max}")
+    if v_max is None or d <= float(v_max) ** 2 / a:
+        return 2.0 * math.sqrt(d / a)
+    v = float(v_max)
+    return d / v + v / a
 
 
 @dataclass
@@ -50,13 +83,42 @@ class EpisodeResult:
     failure: str = ""  #: '', 'slip', 'tipped', 'fallen', 'timeout'
     step_ms: float = 0.0  #: [ms] median MPC step
     trace: dict[str, list[float]] = field(default_factory=dict)  #: time series (for plots)
+    #: [s] friction-limited minimum time of the goal: :func:`min_time_rest_to_rest` of the straight
+    #: line from the tray's position at the goal's start, ``a_max`` = the true object's mu * g
+    t_min_s: float = math.nan
+    #: [s] the same with the controller's tray speed limit (``tray_velocity.linear_limit``; no
+    #: limit: = ``t_min_s``)
+    t_min_vlim_s: float = math.nan
+
+    @property
+    def time_ratio(self) -> float:
+        """[-] ``time_s / t_min_s`` for a reached goal (nan otherwise, or without ``t_min_s``)."""
+        if not self.reached or not self.t_min_s > 0.0:
+            return math.nan
+        return self.time_s / self.t_min_s
 
     def to_json(self) -> dict[str, object]:
         return {
             "goal": self.goal, "success": self.success, "reached": self.reached, "slip_m": self.slip_m,
             "time_s": self.time_s, "alpha_max_deg": self.alpha_max_deg, "v_max": self.v_max,
             "omega_max": self.omega_max, "failure": self.failure, "step_ms": self.step_ms,
+            "t_min_s": self.t_min_s, "t_min_vlim_s": self.t_min_vlim_s, "time_ratio": self.time_ratio,
         }
+
+    @classmethod
+    def from_json(cls, d: dict[str, object]) -> EpisodeResult:
+        """The inverse of :meth:`to_json` (no trace; ``time_ratio`` is derived; JSONs written
+        before ``t_min_s`` existed give nan)."""
+        def num(key: str, default: float = math.nan) -> float:
+            v = d.get(key, default)
+            return float(v) if isinstance(v, (int, float)) else default
+
+        goal = d["goal"]
+        assert isinstance(goal, list)
+        return cls(goal=[float(x) for x in goal], success=bool(d["success"]), reached=bool(d["reached"]),
+                   slip_m=num("slip_m"), time_s=num("time_s"), alpha_max_deg=num("alpha_max_deg"),
+                   v_max=num("v_max"), omega_max=num("omega_max"), failure=str(d.get("failure", "")),
+                   step_ms=num("step_ms", 0.0), t_min_s=num("t_min_s"), t_min_vlim_s=num("t_min_vlim_s"))
 
 
 def mean_sem(values: Sequence[float]) -> dict[str, float]:
@@ -68,7 +130,33 @@ def mean_sem(values: Sequence[float]) -> dict[str, float]:
     return {"mean": float(x.mean()), "sem": sem}
 
 
+def _quantile(values: Sequence[float], q: float) -> float:
+    """The ``q``-quantile (0..1) of the finite values, numpy's linear interpolation; nan when none."""
+    x = np.asarray(list(values), dtype=np.float64)
+    x = x[np.isfinite(x)]
+    return float(np.quantile(x, q)) if x.size else math.nan
+
+
+def distribution(episodes: Sequence[EpisodeResult]) -> dict[str, float]:
+    """Medians and tails beside the means: over the successful episodes the median and 95th
+    percentile of the time to goal [s] and of the time ratio (time / friction-limited minimum
+    time), the median and the maximum of the peak tray speed [m/s]; over all episodes the median
+    minimum time [s]. Percentiles interpolate linearly (numpy's default); nan when empty."""
+    ok = [e for e in episodes if e.success]
+    return {
+        "time_s_median": _quantile([e.time_s for e in ok], 0.5),
+        "time_s_p95": _quantile([e.time_s for e in ok], 0.95),
+        "time_ratio_median": _quantile([e.time_ratio for e in ok], 0.5),
+        "time_ratio_p95": _quantile([e.time_ratio for e in ok], 0.95),
+        "v_max_median": _quantile([e.v_max for e in ok], 0.5),
+        "v_max_max": _quantile([e.v_max for e in ok], 1.0),
+        "t_min_s_median": _quantile([e.t_min_s for e in episodes], 0.5),
+    }
+
+
 def summarize(episodes: Sequence[EpisodeResult]) -> dict[str, object]:
+    """The summary of ``cvmpc eval``: counts, failures, ``metrics`` (mean +- sem, the paper's) and
+    ``distribution`` (:func:`distribution`)."""
     ok = [e for e in episodes if e.success]
     fails: dict[str, int] = {}
     for e in episodes:
@@ -86,4 +174,5 @@ def summarize(episodes: Sequence[EpisodeResult]) -> dict[str, object]:
             "time_s": mean_sem([e.time_s for e in ok]),
             "slip_m": mean_sem([e.slip_m for e in episodes]),
         },
+        "distribution": distribution(episodes),
     }

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from cvmpc_ros.evaluation.metrics import EpisodeResult, summarize
+from cvmpc_ros.evaluation.metrics import EpisodeResult, distribution, min_time_rest_to_rest, summarize
 
 
 @dataclass(frozen=True)
@@ -30,20 +32,46 @@ class EvalConfig:
     tracking: str | None = None  #: the simulated arm's joint tracking (None: config/sim.yaml's)
 
 
-def episode_goals(cfg: EvalConfig) -> list[np.ndarray]:
-    """The episode goals: uniform in the workspace box, from ``cfg.seed`` alone."""
+def start_position(start: str = "center") -> np.ndarray:
+    """(3,) [m] the tray's position at the start configuration ``start`` (the kinematic model's)."""
     import torch
 
-    from cvmpc_ros.control.workspace import load_workspace
     from cvmpc_ros.robot.kinematics import TrayKinematics
     from cvmpc_ros.robot.model import build_panda_model
 
     panda = build_panda_model()
-    q0 = torch.tensor(panda.config.home_q(cfg.start))
-    start_p = TrayKinematics(panda, dtype=torch.float64).pose(q0)[0].numpy()
+    q0 = torch.tensor(panda.config.home_q(start))
+    return TrayKinematics(panda, dtype=torch.float64).pose(q0)[0].numpy()  # type: ignore[no-any-return]
+
+
+def episode_goals(cfg: EvalConfig) -> list[np.ndarray]:
+    """The episode goals: uniform in the workspace box, from ``cfg.seed`` alone."""
+    from cvmpc_ros.control.workspace import load_workspace
+
+    start_p = start_position(cfg.start)
     ws = load_workspace()
     rng = np.random.default_rng(cfg.seed)
     return [ws.sample(rng, start_p, cfg.start) for _ in range(cfg.episodes)]
+
+
+def summary_distribution(summary: dict[str, Any]) -> dict[str, float]:
+    """The ``distribution`` of an eval JSON (:func:`~cvmpc_ros.evaluation.metrics.distribution`);
+    for a JSON written before it existed, computed from its episodes, their ``t_min_s`` from the
+    goal, the tray at the ``start`` configuration (kinematic model) and the ``object``'s mu."""
+    d = summary.get("distribution")
+    if isinstance(d, dict):
+        return {str(k): float(v) for k, v in d.items()}
+    from cvmpc_ros.objects import load_object
+    from sim_bridge.scene import load_physics_config
+
+    episodes = [EpisodeResult.from_json(e) for e in summary["episodes"]]
+    if any(math.isnan(e.t_min_s) for e in episodes):
+        p0 = start_position(str(summary.get("start", "center")))
+        a_max = load_object(str(summary["object"])).mu * load_physics_config().gravity
+        for e in episodes:
+            if math.isnan(e.t_min_s):
+                e.t_min_s = min_time_rest_to_rest(float(np.linalg.norm(np.asarray(e.goal) - p0)), a_max)
+    return distribution(episodes)
 
 
 _WORKER: dict[str, object] = {}

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cvmpc_ros.control.controller import WaiterController
-from cvmpc_ros.evaluation.episode import GoalJudge, LockstepRun
+from cvmpc_ros.evaluation.episode import GoalJudge, LockstepRun, min_times
 from cvmpc_ros.evaluation.metrics import EpisodeResult
 from cvmpc_ros.objects import ObjectSpec
 
@@ -68,6 +68,8 @@ def run_goal_sequence(controller: WaiterController, sim: Simulator, obj: ObjectS
       goal's is exactly that). A slip over 2 cm ends the goal as ``failure`` 'slip'.
     * ``time_s``: when the tray first reached the goal for good (the time limit if not reached).
     * the maximum tilt and tray speeds during the goal, the median MPC step.
+    * ``t_min_s``: the friction-limited minimum time of the straight line from where the tray is
+      at the goal's start (:func:`~cvmpc_ros.evaluation.episode.min_times`).
 
     An object that fell or tipped stays so: every later goal ends at its first period with the same
     failure (the arm still moves; nothing is judged).
@@ -89,7 +91,8 @@ def run_goal_sequence(controller: WaiterController, sim: Simulator, obj: ObjectS
     for goal in goals:
         run.set_goal(goal)
         p_start = run.res.object_pos.copy()
-        judge = GoalJudge(goal, settle_steps=settle_steps, keep_trace=keep_trace, t_start=run.res.time)
+        judge = GoalJudge(goal, settle_steps=settle_steps, keep_trace=keep_trace, t_start=run.res.time,
+                          t_min=min_times(controller, sim, run.res.tray_pos, goal))
         for _ in range(n_steps):
             tk, _t = run.period()
             slip = float(np.linalg.norm(run.res.object_pos - p_start))
