@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import subprocess
 import time
@@ -42,35 +43,141 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def summarize_bag(path: Path) -> dict[str, Any]:
-    """Per-goal figures from a recorded episode (ground truth from /sim/*, tray motion from /tray/*)."""
+#: [ns] a clock jump at least this large in a bag's joint states is the simulator's reset (the lockstep
+#: bridge moves its clock ``sim_bridge.node.RESET_GAP``, 0.1 s, ahead at a reset that follows motion)
+RESET_JUMP_NS = 50_000_000
+
+
+def episode_origin(stamps_ns: np.ndarray, q: np.ndarray, q_start: np.ndarray, period_ns: int) -> int:
+    """[ns] The robot-clock stamp of an episode's reset, from the joint states of its bag.
+
+    ``stamps_ns`` (n,) ascending integer stamps, ``q`` (n, nq) the measured positions, ``q_start``
+    the start configuration (the reset state's q, bit-exact), ``period_ns`` the control period.
+    In lockstep the simulation stands still after the reset until the controller answers it with
+    the goal's first message, so the state one period after the reset is the first that moved:
+    the origin is one period before the first state after both the last state at ``q_start`` (the
+    reset state, when the bag has it) and the reset's clock jump (states of before the reset that
+    reached the recorder after the bag opened are older than it). Nothing moved: the last stamp.
+    Integers, so that the origin is the same whether the bag has the reset state or not."""
+    n = len(stamps_ns)
+    if n == 0:
+        return 0
+    home = np.nonzero(np.all(q == q_start[None, :], axis=1))[0]
+    jumps = np.nonzero(np.diff(stamps_ns) >= RESET_JUMP_NS)[0]
+    first = max(int(home[-1]) + 1 if home.size else 0, int(jumps[0]) + 1 if jumps.size else 0)
+    if first >= n:
+        return int(stamps_ns[-1])
+    return int(stamps_ns[first]) - int(period_ns)
+
+
+#: what the controller node logs once it is constructed (model loaded, warmed up, topics created)
+CONTROLLER_READY = " believing '"
+
+
+def wait_for_log(path: Path, text: str, proc: subprocess.Popen[bytes], timeout: float) -> bool:
+    """Until ``text`` appears in the log file ``path`` of ``proc`` (True), ``proc`` exits or
+    ``timeout`` [s] passes (False; the caller goes on, as it did before waiting)."""
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end and proc.poll() is None:
+        if path.is_file() and text in path.read_text(errors="replace"):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def summarize_bag(path: Path, time_limit: float = 8.0) -> dict[str, Any]:
+    """Per-goal figures from a recorded episode, from the simulator's ground truth alone
+    (/joint_states, /sim/tray_pose, /sim/object_pose) on the robot clock of their stamps.
+
+    The goal is judged as the demonstrator judges it (reached: the tray within 2 cm of the goal
+    and at rest, ||[v; w]|| < 0.02 between consecutive poses, for 5 poses — or until the bag ends:
+    the demonstrator stops the bag at the streak's last pose and the recorder may take the stop
+    before it has written the last poses; slip: the object more than 2 cm from where the reset put
+    it on the tray; timeout: ``time_limit`` [s]), timed from the episode's reset
+    (:func:`episode_origin`). The figures cover the reset up to the first pose of the at-rest
+    streak (reached; ``time_s`` is its time, as in ``cvmpc eval``), the slip or the time limit:
+    the largest slip, tilt and speed between consecutive poses. So they depend on the simulated
+    motion only — not on the recorder's log times (when it received what), on which messages of
+    the controller it had matched yet, nor on where the bag ended.
+    """
     from cvmpc_ros.bags.reader import read_bag
+    from cvmpc_ros.evaluation.metrics import SLIP_LIMIT, Settling
+    from cvmpc_ros.nodes.demonstrator_node import tray_speed
+    from cvmpc_ros.robot.config import load_panda_config
     from cvmpc_ros.rotations import quat_wxyz_to_rotation
+    from sim_bridge.simulator import Simulator, load_simulator_config
+
+    def stamp(msg: Any) -> int:
+        return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+    def xyz(v: Any) -> np.ndarray:
+        return np.array([v.x, v.y, v.z], dtype=np.float64)
 
     c = read_bag(path, salvage=True)
-    goal_s = c.metadata.get("cvmpc_episode", {}).get("goal", "")
+    meta = c.metadata.get("cvmpc_episode", {})
     try:
-        goal = np.array(json.loads(goal_s), dtype=float).reshape(3)
+        goal = np.array(json.loads(meta.get("goal", "")), dtype=float).reshape(3)
     except (ValueError, TypeError):
         goal = np.full(3, np.nan)
-    poses = [m.decode() for m in c.topic("/sim/tray_pose")]
-    t = np.array([(m.log_time_ns - c.messages[0].log_time_ns) * 1e-9 for m in c.topic("/sim/tray_pose")])
-    p = np.array([[x.pose.position.x, x.pose.position.y, x.pose.position.z] for x in poses])
-    tilt = np.array([np.degrees(np.arccos(np.clip(quat_wxyz_to_rotation(
-        x.pose.orientation.w, x.pose.orientation.x, x.pose.orientation.y, x.pose.orientation.z)[2, 2], -1, 1)))
-        for x in poses])
-    tw = [m.decode().twist for m in c.topic("/tray/twist")]
-    speed = np.array([np.linalg.norm([x.linear.x, x.linear.y, x.linear.z]) for x in tw])
-    slip = np.array([m.decode().data for m in c.topic("/sim/slip")])
-    dist = np.linalg.norm(p - goal, axis=1) if len(p) else np.array([np.inf])
-    reached_idx = np.nonzero(dist < 0.02)[0]
-    slipped = bool(slip.size and slip.max() > 0.02)
-    reached = bool(reached_idx.size) and not slipped
-    return {"bag": path.name, "goal": goal, "reached": reached,
-            "slip_mm": float(slip.max() * 1e3) if slip.size else 0.0,
-            "time_s": float(t[reached_idx[0]]) if reached else float("nan"),
+    start = meta.get("start", "center")
+    panda = load_panda_config()
+    period_ns = round(load_simulator_config().control_period * 1e9)
+    names = list(panda.joint_names)
+    js: dict[int, np.ndarray] = {}
+    for m in c.topic("/joint_states"):
+        x = m.decode()
+        if set(names) <= set(x.name):
+            js.setdefault(stamp(x), np.asarray(x.position, dtype=np.float64)[[list(x.name).index(n) for n in names]])
+    js_t = np.array(sorted(js), dtype=np.int64)
+    origin = episode_origin(js_t, np.array([js[t] for t in js_t]).reshape(len(js_t), len(names)),
+                            panda.home_q(start), period_ns)
+    # the slip as the bridge computes it: the object's displacement in the tray frame since the reset
+    p_obj0 = Simulator(meta.get("object", "cube")).reset(start=start).object_pos
+    slip_at = {stamp(x): float(np.linalg.norm(xyz(x.pose.position) - p_obj0))
+               for x in (m.decode() for m in c.topic("/sim/object_pose"))}
+    poses: dict[int, Any] = {}
+    for m in c.topic("/sim/tray_pose"):
+        x = m.decode()
+        if stamp(x) >= origin:
+            poses.setdefault(stamp(x), x.pose)
+    ns = np.array(sorted(poses), dtype=np.int64)
+    t = (ns - origin) * 1e-9  #: [s] since the reset
+    p = np.array([xyz(poses[k].position) for k in ns]).reshape(len(ns), 3)
+    quat = np.array([[poses[k].orientation.w, poses[k].orientation.x, poses[k].orientation.y,
+                      poses[k].orientation.z] for k in ns]).reshape(len(ns), 4)
+    dist = np.linalg.norm(p - goal, axis=1)
+    slip = np.array([slip_at.get(int(k), math.nan) for k in ns])
+    settling, outcome, end, i_streak = Settling(), "", len(ns), 0
+    for i in range(len(ns)):
+        if slip[i] > SLIP_LIMIT:
+            outcome, end = "slip", i + 1
+            break
+        if i > 0:
+            speed_i = tray_speed(t[i] - t[i - 1], p[i - 1], quat[i - 1], p[i], quat[i])
+            done = settling.update(float(dist[i]), speed_i, float(t[i]))
+            i_streak = i if settling.at_rest == 1 else i_streak
+            if done:
+                outcome = "reached"
+                break
+        if t[i] >= time_limit:
+            outcome, end = "timeout", i + 1
+            break
+    if not outcome and settling.reached_at is not None:
+        # the bag ended in the at-rest streak: the demonstrator stopped it at the streak's last pose,
+        # and the recorder may take the stop before writing the last poses
+        outcome = "reached"
+    if outcome == "reached":
+        end = i_streak + 1  # the figures end where the streak starts (the bag always has it)
+    t, p, dist, slip = t[:end], p[:end], dist[:end], slip[:end]
+    tilt = np.array([np.degrees(np.arccos(np.clip(quat_wxyz_to_rotation(*w)[2, 2], -1, 1))) for w in quat[:end]])
+    speed = np.linalg.norm(np.diff(p, axis=0), axis=1) / np.diff(t) if len(t) > 1 else np.zeros(0)
+    finite = slip[np.isfinite(slip)]
+    reached = outcome == "reached"
+    return {"bag": path.name, "goal": goal, "reached": reached, "outcome": outcome or "unfinished",
+            "origin_s": origin * 1e-9, "slip_mm": float(finite.max() * 1e3) if finite.size else 0.0,
+            "time_s": float(t[end - 1]) if reached else math.nan,
             "tilt_max_deg": float(tilt.max()) if tilt.size else 0.0, "v_max": float(speed.max()) if speed.size else 0.0,
-            "t": t, "tilt": tilt, "dist": dist, "slip": slip, "speed": speed}
+            "t": t, "tilt": tilt, "dist": dist if len(dist) else np.array([np.inf]), "slip": slip, "speed": speed}
 
 
 def plot_demo(rows: list[dict[str, Any]], out: Path, title: str) -> Path:
@@ -85,8 +192,8 @@ def plot_demo(rows: list[dict[str, Any]], out: Path, title: str) -> Path:
         n = min(len(r["t"]), len(r["dist"]))
         axes[0].plot(r["t"][:n], r["dist"][:n], label=lab)
         axes[1].plot(r["t"][: len(r["tilt"])], r["tilt"])
-        m = min(len(r["t"]), len(r["speed"]))
-        axes[2].plot(r["t"][:m], r["speed"][:m])
+        m = min(len(r["t"]) - 1, len(r["speed"]))
+        axes[2].plot(r["t"][1:m + 1], r["speed"][:m])
         k = min(len(r["t"]), len(r["slip"]))
         axes[3].plot(r["t"][:k], 1e3 * r["slip"][:k])
     for ax, yl in zip(axes, ("goal distance [m]", "tilt [deg]", "||v|| [m/s]", "slip [mm]"), strict=True):
@@ -95,7 +202,7 @@ def plot_demo(rows: list[dict[str, Any]], out: Path, title: str) -> Path:
     axes[0].axhline(0.02, color="g", ls="--", lw=0.8)
     axes[3].axhline(20, color="r", ls="--", lw=0.8)
     axes[0].legend(fontsize=8)
-    axes[-1].set_xlabel("time since the goal [s]")
+    axes[-1].set_xlabel("time since the reset [s] (robot clock)")
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(out, dpi=90)
@@ -132,6 +239,11 @@ def run(args: argparse.Namespace) -> int:
         for name, cmd in specs.items():
             procs[name] = subprocess.Popen(cmd, env=env, stdout=open(out / f"{name}.log", "wb"),
                                            stderr=subprocess.STDOUT)
+        # The demonstrator starts once the controller is up (it loads the model and warms up, seconds):
+        # so that the controller is there with a joint state when the demonstrator first disables it
+        # (otherwise the first goal runs on another robot-clock offset, see the README) and the
+        # recorder has matched its topics before the first bag opens.
+        wait_for_log(out / "controller.log", CONTROLLER_READY, procs["controller"], timeout=120.0)
         demo = [*node_command("demonstrator"), "--ros-args", "-p", f"episodes:={args.goals}",
                 "-p", f"seed:={args.seed}", "-p", f"controller:={args.controller}",
                 "-p", f"time_limit:={args.time_limit}", *common]
@@ -147,11 +259,11 @@ def run(args: argparse.Namespace) -> int:
     if rc != 0:
         raise CvmpcError(f"the demonstrator exited with {rc}; see {out / 'demonstrator.log'}")
     files = sorted(bags.glob("*.mcap"))
-    rows = [summarize_bag(f) for f in files if f.stat().st_size > 0]
+    rows = [summarize_bag(f, args.time_limit) for f in files if f.stat().st_size > 0]
     rows = [r for r in rows if len(r["t"])]
     print(f"{'goal [m]':<22} {'result':<8} {'slip[mm]':>8} {'time[s]':>7} {'tilt[deg]':>9} {'|v|max':>7}  bag")
     for r in rows:
-        print(f"{np.round(r['goal'], 3).tolist()!s:<22} {'reached' if r['reached'] else 'FAILED':<8} "
+        print(f"{np.round(r['goal'], 3).tolist()!s:<22} {'reached' if r['reached'] else r['outcome'].upper():<8} "
               f"{r['slip_mm']:8.1f} {r['time_s']:7.2f} {r['tilt_max_deg']:9.1f} {r['v_max']:7.2f}  {r['bag']}")
     n_ok = sum(r["reached"] for r in rows)
     png = plot_demo(rows, out / "demo.png", f"{args.controller} carrying {args.object} (ROS nodes, lockstep)")
