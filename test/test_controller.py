@@ -47,7 +47,8 @@ def test_rollout_integrates_linear_acceleration_ramps_exactly(panda) -> None:  #
 #: base or the loader that turns a term on or off or moves a weight fails this table: update it
 #: on purpose.
 COMMON_TERMS = {
-    "goal": {"weight": 100.0, "terminal_weight": 300.0, "level_weight": 2000.0, "rest_weight": 50.0},
+    "goal": {"weight": 100.0, "terminal_weight": 300.0, "level_weight": 2000.0, "rest_weight": 50.0,
+             "approach_weight": 300.0},
     "joint_limits": {"weight": 1000.0},
     "stop": {"weight": 100.0},
     "manipulability": {"weight": 30.0},
