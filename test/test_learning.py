@@ -6,11 +6,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from cvmpc_ros.errors import ConfigError, InputError, NotFoundError
 from cvmpc_ros.learning.dataset import (
@@ -170,18 +172,140 @@ def test_ensemble_members_independently_initialised() -> None:
     assert not torch.equal(a.w0, c.w0)
 
 
-def test_ensemble_flop_count_is_its_weights_and_gflops_follow_from_the_timing() -> None:
-    """The FLOP count behind the bench's GFLOP/s is 2 x the weights a state meets (one multiply-add
-    per weight, every member), and the reported rate is that count over the measured time."""
+def _per_member_reference(m: ValueEnsemble, obs: torch.Tensor) -> tuple[torch.Tensor, int]:
+    """Values (K, B) of ``m`` the plain way — one member at a time, normaliser applied to the input,
+    float64, no packing, no tiles — and the multiply-adds it did per state."""
+    sizes = (m.D, *m.hidden, 1)
+    out, madds = [], 0
+    with torch.no_grad():
+        u0 = (obs.double() - m.in_shift.double()) / m.in_scale.double()
+        for k in range(m.K):
+            u = u0
+            for li in range(len(sizes) - 1):
+                w, b = getattr(m, f"w{li}")[k].double(), getattr(m, f"b{li}")[k, 0].double()
+                u = u @ w + b
+                madds += w.shape[0] * w.shape[1]
+                if li < len(sizes) - 2:
+                    if m.layer_norm:
+                        u = F.layer_norm(u, (u.shape[-1],)) * getattr(m, f"ln{li}_g")[k, 0].double() \
+                            + getattr(m, f"ln{li}_b")[k, 0].double()
+                    u = {"relu": torch.relu, "silu": F.silu, "tanh": torch.tanh}[m.activation](u)
+            out.append(u[:, 0] * m.out_scale.double() + m.out_shift.double())
+    return torch.stack(out), madds
+
+
+@pytest.mark.parametrize(("activation", "layer_norm"), [("relu", False), ("relu", True), ("silu", False),
+                                                        ("tanh", True)])
+def test_fast_path_equals_a_per_member_reference(activation: str, layer_norm: bool) -> None:
+    """evaluate / evaluate_columns (packed weights, folded biases, tiles, worker threads, a member
+    prefix) against one-member-at-a-time float64 forwards on random inputs, every tiling."""
+    m = ValueEnsemble(9, 7, (16, 8, 5), activation=activation, layer_norm=layer_norm, seed=3)
+    m.fit_normaliser(np.random.default_rng(0).normal(0.2, 0.5, (50, 9)), out_scale=3.0, out_shift=0.5)
+    with torch.no_grad():  # LayerNorm affine away from (1, 0) so that a dropped gain would show
+        for name, p in m.named_parameters():
+            if name.startswith("ln"):
+                p.add_(0.3 * torch.randn_like(p))
+    x = torch.randn(1100, 9) * m.in_scale + m.in_shift
+    ref, _ = _per_member_reference(m, x)
+    scale = float(ref.abs().max())
+    for chunk in (0, 1, 37, 512, 5000):
+        for workers in (1, 2, 3):
+            for members in (0, 4):
+                v = m.evaluate(x, chunk=chunk, workers=workers, members=members)
+                want = ref if members == 0 else ref[:members]
+                assert v.shape == want.shape and v.dtype == torch.float32
+                err = float((v.double() - want).abs().max())
+                assert err <= 2e-6 * scale, (chunk, workers, members, err, scale)
+    cols = m.input_columns(1100)
+    cols[:9] = x.T
+    torch.testing.assert_close(m.evaluate_columns(cols), m.evaluate(x), rtol=0, atol=0)
+    assert m.evaluate(torch.empty(0, 9)).shape == (7, 0)
+    with pytest.raises(InputError):
+        m.evaluate_columns(x.T.contiguous())  # no ones row
+    md = ValueEnsemble(9, 7, (16, 8, 5), activation=activation, layer_norm=layer_norm, seed=3).double()
+    md.load_state_dict(m.state_dict())
+    v64 = md.evaluate(x.double(), chunk=100, workers=2)
+    assert v64.dtype == torch.float64 and float((v64 - ref).abs().max()) <= 1e-10 * scale
+
+
+def test_worker_threads_run_torch_single_threaded() -> None:
+    """Each thread of the ensemble's worker pool runs torch on one thread (else n workers would
+    start n OpenMP teams on the machine's cores), and creating the pool leaves the caller's count."""
+    import threading
+
+    from cvmpc_ros.learning import ensemble as ens
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        old = ens._POOLS.pop((os.getpid(), 4), None)
+        if old is not None:
+            old.shutdown()
+        pool = ens._pool(4)
+        assert torch.get_num_threads() == 2
+        ready = threading.Barrier(4)
+
+        def count() -> tuple[str, int]:
+            ready.wait(timeout=30)  # four tasks at once: one on each thread
+            return threading.current_thread().name, torch.get_num_threads()
+
+        got = [f.result(timeout=60) for f in [pool.submit(count) for _ in range(4)]]
+        assert len({name for name, _ in got}) == 4 and all(n == 1 for _, n in got), got
+    finally:
+        torch.set_num_threads(before)
+
+
+def _values_in_child(seed: int) -> list[float]:
+    m = ValueEnsemble(6, 4, (8, 8), seed=seed)
+    return m.evaluate(torch.ones(50, 6), workers=2)[:, 0].tolist()
+
+
+def test_worker_threads_survive_a_fork() -> None:
+    """A process forked after the ensemble's worker pool exists (the parallel eval / demo
+    collection) gets its own pool: the parent's threads are not in the child, whose pass would
+    otherwise wait for them forever."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    m = ValueEnsemble(6, 4, (8, 8), seed=5)
+    want = m.evaluate(torch.ones(50, 6), workers=2)[:, 0].tolist()  # the parent's pool now exists
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("fork")) as pool:
+        got = pool.submit(_values_in_child, 5).result(timeout=120)
+    assert got == pytest.approx(want, rel=1e-6, abs=1e-6)
+
+
+def test_packed_weights_follow_the_parameters() -> None:
+    """The packed inference weights are cached, and rebuilt when a parameter or the normaliser
+    changes in place (an optimizer step, load_state_dict) or the dtype changes."""
+    m = ValueEnsemble(6, 3, (8,), seed=0)
+    x = torch.randn(20, 6)
+    v0 = m.evaluate(x)
+    assert m.packed() is m.packed()
+    with torch.no_grad():
+        m.w1.mul_(2.0)  # in place, like an optimizer step: the output layer doubles
+        m.b1.mul_(2.0)
+    torch.testing.assert_close(m.evaluate(x), 2.0 * v0)
+    m.fit_normaliser(np.ones((4, 6)), out_scale=5.0)
+    torch.testing.assert_close(m.evaluate(x), _per_member_reference(m, x)[0].float(), rtol=1e-5, atol=1e-5)
+    assert m.double().evaluate(x.double()).dtype == torch.float64
+
+
+def test_ensemble_flop_count_is_explicit() -> None:
+    """The bench's FLOP count: 2 per multiply-add of every layer of every used member, checked
+    against a hand count for a tiny ensemble and against the multiply-adds a per-member forward
+    does; ensemble_timing's GFLOP/s is that count over its own median time."""
     from cvmpc_ros.learning.ensemble import ensemble_timing
 
-    for D, K, hidden in ((9, 80, (32, 32)), (6, 5, (8, 16, 4))):
-        m = ValueEnsemble(D, K, hidden, obs_set="rot" if D == 9 else None)
-        weights = [p for n, p in m.named_parameters() if n.startswith("w")]
-        assert len(weights) == len(hidden) + 1
-        assert m.flops_per_state() == 2 * sum(w.numel() for w in weights)
+    m = ValueEnsemble(3, 2, (4, 5))
+    assert m.flops_per_state() == 2 * 2 * (3 * 4 + 4 * 5 + 5 * 1) == 148
+    assert m.flops_per_state(members=1) == 74 and m.flops_per_state(members=9) == 148
+    for D, K, hidden in ((15, 80, (32, 32)), (6, 5, (8, 16, 4))):
+        m = ValueEnsemble(D, K, hidden)
+        _, madds = _per_member_reference(m, torch.randn(1, D))
+        assert m.flops_per_state() == 2 * madds
+    assert ValueEnsemble(15, 80, (32, 32)).flops_per_state() == 245_760  # the shipped model's shape
     t = ensemble_timing(m, 300, chunk=64, repeats=3, warmup=1)
-    assert t["ms"] > 0 and t["gflops"] == pytest.approx(m.flops_per_state() * 300 / (t["ms"] * 1e-3) / 1e9)
+    assert t["gflops"] == pytest.approx(m.flops_per_state() * 300 / (t["ms"] * 1e-3) / 1e9)
     assert math.isfinite(ensemble_gflops(m, 300, repeats=2))
 
 

@@ -442,10 +442,28 @@ def test_the_optimizer_takes_any_rollout_and_refuses_what_is_not_one() -> None:
             MPPI(MPPIConfig(num_particles=8, horizon=4), bad)  # type: ignore[arg-type]
 
 
-def test_bench_optimizer_overhead_reports_times() -> None:
-    """The bench subtracts the time spent in the cost: the optimizer's own share is below the whole
-    step (it would equal it if the cost were not timed or not subtracted), and the p90 is above the median."""
+def test_bench_optimizer_overhead_subtracts_exactly_the_time_in_the_cost() -> None:
+    """With a fake clock that ticks 1 ms per reading, every figure is known exactly: a step with c
+    cost calls reads the clock 2c + 1 times after its start (c ms inside the cost), so its overhead
+    is c + 1 ms. A bench that did not reset the cost timer per step, did not subtract it, mixed up
+    seconds and milliseconds, or timed the warm-up steps would fail here (no wall-clock threshold)."""
+    ticks = iter(range(10**9))
+
+    def clock() -> float:
+        return next(ticks) * 1e-3
+
+    steps = 6
+    r = bench_optimizer_overhead(N=16, H=5, nu=3, steps=steps, warmup=2, clock=clock)
+    c = r["cost_calls"]
+    assert c >= 1
+    assert len(r["step_ms_all"]) == len(r["cost_ms_all"]) == len(r["overhead_ms_all"]) == steps
+    for st, co, ov in zip(r["step_ms_all"], r["cost_ms_all"], r["overhead_ms_all"], strict=True):
+        assert st == pytest.approx(2 * c + 1) and co == pytest.approx(c) and ov == pytest.approx(c + 1)
+        assert ov + co == pytest.approx(st)
+    assert r["step_ms"] == pytest.approx(2 * c + 1) and r["cost_ms"] == pytest.approx(c)
+    assert r["overhead_ms"] == pytest.approx(c + 1) and r["overhead_p90_ms"] == pytest.approx(c + 1)
+    assert (r["N"], r["H"], r["nu"], r["device"], r["steps"]) == (16, 5, 3, "cpu", steps)
+    # the real clock: the same bookkeeping (each step's overhead is its step minus its cost)
     r = bench_optimizer_overhead(N=64, H=10, nu=3, steps=5, warmup=1)
-    assert r["cost_ms"] > 0 and 0 < r["overhead_ms"] < r["step_ms"]
-    assert r["overhead_p90_ms"] >= r["overhead_ms"]
-    assert (r["N"], r["H"], r["nu"], r["device"]) == (64, 10, 3, "cpu")
+    for st, co, ov in zip(r["step_ms_all"], r["cost_ms_all"], r["overhead_ms_all"], strict=True):
+        assert 0 < co < st and ov == pytest.approx(st - co)

@@ -135,3 +135,41 @@ def test_weight_override(panda, model_dir: Path, tmp_path: Path, capsys) -> None
                   str(model_dir), "--members", "6", "--lam", "5", "--weight", "400", "--json", str(out)]) == 0
     r = json.loads(out.read_text())
     assert r["weight"] == 400.0 and r["lam"] == 5.0 and r["members"] == 6
+
+
+@pytest.mark.parametrize("stride", [1, 3])
+def test_values_are_the_members_on_the_observed_steps(panda, stride: int) -> None:  # type: ignore[no-untyped-def]
+    """values(): the first K members on the observation (vel_acc_rot: v, a, R row-major) of steps
+    0, stride, 2 stride, ... — built as strided copies into the columns buffer — equal the
+    ensemble's autograd forward on ``observe`` of the 24-vector states, twice (the buffer is reused)."""
+    from cvmpc_ros.learning.observations import observe, state_from_tray
+
+    traj, H = _traj(panda, n=7)
+    m = ValueEnsemble(15, 6, (8, 8), obs_set="vel_acc_rot", seed=2)
+    m.fit_normaliser(np.random.default_rng(1).normal(0.0, 0.5, (40, 15)))
+    cost = ValueEnsembleCost(ValueEnsembleCostConfig(members=5, stride=stride, threads=2), m, H, 0.9,
+                             torch.device("cpu"), torch.float32)
+    t = traj.tray
+    x = state_from_tray(t.p, t.R, t.v, t.w, t.a, t.alpha)[:, ::stride]  # (N, Hs, 24)
+    ref = m(observe(x, "vel_acc_rot").reshape(-1, 15)).detach()[:5].reshape(5, 7, -1)
+    assert ref.shape[-1] == len(range(0, H, stride))
+    for _ in range(2):
+        torch.testing.assert_close(cost.values(traj), ref, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("stride", [1, 3])
+def test_bench_ensemble_counts_every_state_it_evaluates(stride: int) -> None:
+    """``cvmpc bench``'s ensemble figures for the shipped cvmpc: at stride 1 the term evaluates
+    exactly N x H states per step (stride 3: N x ceil(H / 3)), the FLOPs are 2 x the multiply-adds of
+    all 80 members on those states, and the GFLOP/s is those FLOPs over the measured pass."""
+    from cvmpc_ros.cli.bench import bench_ensemble, controller_spec
+
+    spec = load_controller_spec("cvmpc")
+    N, H = spec.mppi.num_particles, spec.mppi.horizon
+    r = bench_ensemble("cpu", repeats=1, stride=stride, threads=1)
+    assert (r["N"], r["H"], r["stride"], r["K"]) == (N, H, stride, 80)
+    assert r["states"] == N * -(-H // stride) and (stride > 1 or r["states"] == N * H == 4000)
+    assert r["flops"] == r["states"] * 2 * 80 * (15 * 32 + 32 * 32 + 32 * 1)
+    assert r["gflops"] == pytest.approx(r["flops"] / (r["ms"] * 1e-3) / 1e9)
+    assert controller_spec("cvmpc", stride=stride).value_ensemble.stride == stride  # type: ignore[union-attr]
+    assert controller_spec("mpc-goal", stride=stride) == load_controller_spec("mpc-goal")

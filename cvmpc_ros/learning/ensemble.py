@@ -17,17 +17,26 @@ it travels with the weights (:mod:`cvmpc_ros.learning.model_io`). Training works
 normalised output units (``V / out_scale``); :meth:`ValueEnsemble.forward` and
 :meth:`ValueEnsemble.evaluate` return values in cost units.
 
-:meth:`ValueEnsemble.evaluate` is the fast inference path for the MPC: no autograd, the
-normalisers folded into the first and last layers, and the states processed in chunks of
-``chunk`` (512 by default) so the ``K x chunk x h`` intermediates stay in cache — measured here
-(DESIGN.md) about 5x faster than one pass over 5,120 states.
+:meth:`ValueEnsemble.evaluate_columns` (and :meth:`ValueEnsemble.evaluate` over it) is the fast
+inference path for the MPC: no autograd; weights packed once (:meth:`ValueEnsemble.packed`) with
+the normaliser and every bias folded in, so each layer is a single GEMM with no bias or copy
+pass; one state per column (the layout the batched kinematics produces, so the observation is
+a few strided copies, :func:`~cvmpc_ros.learning.observations.observe_columns`); tiles of members
+x states sized to stay in L2; and optionally the members split over single-threaded workers.
+Measured here (2 cores, K = 80, (32, 32), 4,000 states): about 2.5x the previous batched
+``baddbmm`` pass over (K, chunk, h) intermediates, whose bias broadcasts (``copy_``) and
+per-chunk kernels took more time than its GEMMs.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import threading
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -40,6 +49,51 @@ from cvmpc_ros.learning.observations import obs_dim as _obs_dim
 
 ACTIVATIONS = ("relu", "silu", "tanh")
 NORMALISERS = ("standard", "minmax")
+
+#: Hidden activations per tile of :meth:`ValueEnsemble.evaluate_columns` (float32: 512 KB, two
+#: buffers in a 2 MB L2). Measured on this project's 2-core Xeon (AVX-512, 2 MB L2 per core), one
+#: thread, K 80 x (32, 32), 4000 states: ~70-90 GFLOP/s for tiles of 1-4 members x 1000-4000
+#: states (g c ~ 4000), 45-65 for tiles a quarter or four times that size, 23-35 for 250-state tiles.
+TILE_FLOATS = 1 << 17
+_LN_EPS = 1e-5  #: F.layer_norm's default, as in net()
+
+
+class _Packed(NamedTuple):
+    key: tuple[object, ...]  #: what the weights were built from (pointers, versions, dtypes, devices)
+    mats: list[torch.Tensor]  #: per layer, bias and the constant unit folded in (ValueEnsemble.packed)
+    ln: list[tuple[torch.Tensor, torch.Tensor]]  #: per hidden layer, (K, h, 1) LayerNorm gain, shift
+
+
+_POOLS: dict[tuple[int, int], ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()
+_POOL_PREFIX = "cvmpc-ensemble"
+
+
+def _pool(n: int) -> ThreadPoolExecutor:
+    """A process-wide pool of ``n`` threads that each run torch single-threaded (one per process:
+    a child forked from a process that had one gets its own, as the threads do not survive a fork)."""
+    key = (os.getpid(), n)
+    with _POOLS_LOCK:
+        pool = _POOLS.get(key)
+        if pool is None:
+            pool = ThreadPoolExecutor(n, thread_name_prefix=_POOL_PREFIX)
+            # Start all n threads now (each task waits until every thread holds one) and make each
+            # single-threaded. torch initialises a thread's count lazily, at its first parallel
+            # op or get_num_threads, from the process default: so initialise first, then set 1.
+            # set_num_threads also sets that default, so the caller's count is put back afterwards.
+            mine = torch.get_num_threads()
+            ready = threading.Barrier(n)
+
+            def init() -> None:
+                torch.get_num_threads()
+                torch.set_num_threads(1)
+                ready.wait()
+
+            for f in [pool.submit(init) for _ in range(n)]:
+                f.result()
+            torch.set_num_threads(mine)
+            _POOLS[key] = pool
+        return pool
 
 
 def _act(name: str, x: torch.Tensor, inplace: bool = False) -> torch.Tensor:
@@ -106,6 +160,7 @@ class ValueEnsemble(nn.Module):
         self.register_buffer("in_scale", torch.ones(self.D))
         self.register_buffer("out_shift", torch.zeros(()))
         self.register_buffer("out_scale", torch.ones(()))
+        self._packed: _Packed | None = None  # the inference weights (packed())
         self.reset_parameters()
 
     @property
@@ -212,63 +267,181 @@ class ValueEnsemble(nn.Module):
         return self.net(self.normalise_input(obs), members) * self.out_scale + self.out_shift
 
     # -- fast inference path --------------------------------------------------------------------
-    def _folded(self) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        """Weights with the input normaliser folded into layer 0 and the output scale into the last."""
-        ws = [getattr(self, f"w{li}").detach() for li in range(self.n_layers)]
-        bs = [getattr(self, f"b{li}").detach() for li in range(self.n_layers)]
-        inv = 1.0 / self.in_scale
-        w0 = ws[0] * inv[None, :, None]
-        b0 = bs[0] - torch.matmul((self.in_shift * inv)[None, None, :], ws[0])
-        wl = ws[-1] * self.out_scale
-        bl = bs[-1] * self.out_scale + self.out_shift
-        return [w0, *ws[1:-1], wl], [b0, *bs[1:-1], bl]
+    def packed(self) -> _Packed:
+        """The inference weights, built once and rebuilt only when a parameter, a buffer, the device
+        or the dtype changed (training steps, ``load_state_dict``, ``fit_normaliser``, ``.to``).
+
+        Layout ("columns": one state per column, features down the rows): every layer maps
+        ``(in + 1, c)`` to ``(out + 1, c)`` for each member, the extra row being a constant 1 that
+        carries the next layer's bias, so every layer is one plain GEMM with no bias pass:
+        layer 0 is ``(K (h_1 + 1), D + 1) @ (D + 1, c)`` (all members share the input), hidden layer
+        l is ``(K, h_l + 1, h_{l-1} + 1) @ (K, h_{l-1} + 1, c)``, the output ``(K, 1, h_L + 1)``. The
+        normaliser is folded in (in float64, then cast to the model's dtype).
+        """
+        tensors = [*self.parameters(), *self.buffers()]
+        key = tuple((t.data_ptr(), t._version, t.dtype, str(t.device)) for t in tensors)
+        pk = self._packed
+        if pk is not None and pk.key == key:
+            return pk
+        with torch.no_grad():
+            dt = self.in_shift.dtype
+            ws = [getattr(self, f"w{li}").detach().double() for li in range(self.n_layers)]
+            bs = [getattr(self, f"b{li}").detach().double() for li in range(self.n_layers)]
+            inv = 1.0 / self.in_scale.double()
+            bs[0] = bs[0] - torch.matmul((self.in_shift.double() * inv)[None, None, :], ws[0])
+            ws[0] = ws[0] * inv[None, :, None]
+            ws[-1] = ws[-1] * self.out_scale.double()
+            bs[-1] = bs[-1] * self.out_scale.double() + self.out_shift.double()
+            mats = []
+            for li in range(self.n_layers):
+                w, b = ws[li], bs[li]  # (K, in, out), (K, 1, out)
+                last = li == self.n_layers - 1
+                n_out = w.shape[2] + (0 if last else 1)
+                a = torch.zeros(self.K, n_out, w.shape[1] + 1, dtype=torch.float64, device=w.device)
+                a[:, : w.shape[2], :-1] = w.transpose(1, 2)
+                a[:, : w.shape[2], -1] = b[:, 0]
+                if not last:
+                    a[:, -1, -1] = 1.0  # the constant unit: 1 in, 1 out
+                mats.append(a.to(dt).contiguous())
+            mats[0] = mats[0].reshape(-1, self.D + 1)  # all members in one GEMM
+            ln = []
+            if self.layer_norm:
+                for li in range(len(self.hidden)):
+                    g = getattr(self, f"ln{li}_g").detach().transpose(1, 2).to(dt).contiguous()  # (K, h, 1)
+                    b = getattr(self, f"ln{li}_b").detach().transpose(1, 2).to(dt).contiguous()
+                    ln.append((g, b))
+        self._packed = _Packed(key, mats, ln)
+        return self._packed
+
+    def input_columns(self, B: int) -> torch.Tensor:
+        """A ``(D + 1, B)`` input buffer for :meth:`evaluate_columns`: write observation ``b`` into
+        column ``b`` of rows ``0..D-1``; the last row is ones (it carries layer 0's bias)."""
+        x = torch.empty(self.D + 1, B, dtype=self.in_shift.dtype, device=self.device)
+        x[self.D] = 1.0
+        return x
 
     @torch.no_grad()
-    def evaluate(self, obs: torch.Tensor, chunk: int = 512) -> torch.Tensor:
-        """Values ``(K, ...)`` (cost units) of observations ``(..., D)``, without autograd, in
-        chunks of ``chunk`` states (0 = one pass)."""
+    def evaluate(self, obs: torch.Tensor, chunk: int = 0, members: int = 0, workers: int = 1) -> torch.Tensor:
+        """Values ``(M, ...)`` (cost units) of observations ``(..., D)`` without autograd: the first
+        ``members`` members (0: all K), see :meth:`evaluate_columns` for ``chunk`` and ``workers``."""
         if obs.shape[-1] != self.D:
             raise InputError(f"observations must have {self.D} features, got shape {tuple(obs.shape)}")
         lead = obs.shape[:-1]
-        x = obs.reshape(-1, self.D).to(self.in_shift.dtype)
-        B = x.shape[0]
-        ws, bs = self._folded()
-        lns = [(getattr(self, f"ln{li}_g"), getattr(self, f"ln{li}_b")) for li in range(len(self.hidden))] \
-            if self.layer_norm else []
-        out = torch.empty(self.K, B, dtype=x.dtype, device=x.device)
-        step = B if chunk <= 0 else int(chunk)
-        for s in range(0, B, max(step, 1)):
-            xc = x[s : s + step]
-            h = torch.baddbmm(bs[0], xc.unsqueeze(0).expand(self.K, -1, -1), ws[0])
-            for li in range(len(self.hidden)):
-                if li > 0:
-                    h = torch.baddbmm(bs[li], h, ws[li])
-                if self.layer_norm:
-                    g, b = lns[li]
-                    h = torch.addcmul(b, F.layer_norm(h, (h.shape[-1],)), g)
-                h = _act(self.activation, h, inplace=True)
-            out[:, s : s + step] = torch.baddbmm(bs[-1], h, ws[-1]).squeeze(-1)
-        return out.reshape(self.K, *lead)
+        x = obs.reshape(-1, self.D)
+        xa = self.input_columns(x.shape[0])
+        xa[: self.D].copy_(x.T)
+        v = self.evaluate_columns(xa, chunk=chunk, members=members, workers=workers)
+        return v.reshape(v.shape[0], *lead)
 
     @torch.no_grad()
-    def evaluate_states(self, x: torch.Tensor, chunk: int = 512) -> torch.Tensor:
+    def evaluate_columns(self, xa: torch.Tensor, chunk: int = 0, members: int = 0, workers: int = 1) -> torch.Tensor:
+        """Values ``(M, B)`` of the observations in the columns of ``xa`` ``(D + 1, B)`` (last row
+        ones: :meth:`input_columns`), for the first ``members`` members (0: all K).
+
+        The work is cut into tiles of ``g`` members x ``c`` states whose hidden activations
+        (``g (h + 1) c`` numbers) stay in a core's L2 cache (:data:`TILE_FLOATS`): ``c`` is
+        ``chunk`` states (0: all states, split evenly into pieces of at most ``2 TILE_FLOATS /
+        (h + 1)``) and ``g`` follows from it. ``workers`` > 1 splits the members over that many
+        threads that each run torch single-threaded (on CPU: no OpenMP barrier per small kernel,
+        which both cores would otherwise wait at hundreds of times per pass). On CUDA it is one
+        tile of all members and all states (``chunk`` states if given) and ``workers`` is ignored.
+        """
+        if xa.ndim != 2 or xa.shape[0] != self.D + 1:
+            raise InputError(f"input columns must be ({self.D + 1}, B), got shape {tuple(xa.shape)}")
+        M = self.K if members <= 0 else min(int(members), self.K)
+        pk = self.packed()
+        xa = xa.to(pk.mats[0].dtype)
+        B = xa.shape[1]
+        out = torch.empty(M, 1, B, dtype=xa.dtype, device=xa.device)
+        if B == 0:
+            return out.view(M, B)
+        g, c = self._tiles(M, B, chunk, xa.device)
+        n_work = 1 if xa.device.type != "cpu" else max(1, min(int(workers), M, -(-M * B // (g * c))))
+        if n_work == 1 or threading.current_thread().name.startswith(_POOL_PREFIX):  # (no nested pools)
+            self._run(pk, xa, out, 0, M, g, c)
+            return out.view(M, B)
+        bounds = [M * i // n_work for i in range(n_work + 1)]
+        futs = [_pool(n_work).submit(self._run, pk, xa, out, bounds[i], bounds[i + 1], g, c)
+                for i in range(n_work)]
+        for f in futs:
+            f.result()
+        return out.view(M, B)
+
+    def _tiles(self, M: int, B: int, chunk: int, device: torch.device) -> tuple[int, int]:
+        """(members, states) per tile (see :meth:`evaluate_columns`)."""
+        if device.type != "cpu":
+            return M, (B if chunk <= 0 else min(int(chunk), B))
+        width = max(self.hidden) + 1
+        if chunk > 0:
+            c = min(int(chunk), B)
+        else:
+            pieces = -(-B * width // (2 * TILE_FLOATS))
+            c = -(-B // max(pieces, 1))
+        g = max(1, min(M, round(TILE_FLOATS / (width * c))))
+        return g, c
+
+    def _run(self, pk: _Packed, xa: torch.Tensor, out: torch.Tensor, k0: int, k1: int, g: int, c: int) -> None:
+        """Members ``k0..k1-1`` of all columns of ``xa`` into ``out[k0:k1]`` ``(n, 1, B)``, tile by tile."""
+        B = xa.shape[1]
+        width = max(self.hidden) + 1
+        g = min(g, k1 - k0)
+        bufs = [torch.empty(g * width * c, dtype=xa.dtype, device=xa.device) for _ in range(2)]
+        for s in range(0, B, c):
+            e = min(s + c, B)
+            xc = xa[:, s:e]
+            n_c = e - s
+            for a in range(k0, k1, g):
+                b = min(a + g, k1)
+                n = b - a
+                rows = self.hidden[0] + 1
+                h = torch.mm(pk.mats[0][a * rows : b * rows], xc, out=bufs[0][: n * rows * n_c].view(n * rows, n_c))
+                u = h.view(n, rows, n_c)
+                self._activate(pk, u, 0, a, b)
+                for li in range(1, len(self.hidden)):
+                    rows = self.hidden[li] + 1
+                    u = torch.bmm(pk.mats[li][a:b], u, out=bufs[li % 2][: n * rows * n_c].view(n, rows, n_c))
+                    self._activate(pk, u, li, a, b)
+                if n_c == B:
+                    torch.bmm(pk.mats[-1][a:b], u, out=out[a:b])
+                else:
+                    out[a:b, :, s:e] = torch.bmm(pk.mats[-1][a:b], u)
+
+    def _activate(self, pk: _Packed, u: torch.Tensor, li: int, a: int, b: int) -> None:
+        """In place: (LayerNorm and) the activation of hidden layer ``li`` on ``u`` ``(n, h + 1, c)``,
+        keeping the constant row ``u[:, h]`` at 1."""
+        h = u.shape[1] - 1
+        if self.layer_norm:
+            z = u[:, :h]
+            var, mean = torch.var_mean(z, dim=1, keepdim=True, correction=0)
+            g, beta = pk.ln[li]
+            z.sub_(mean).mul_(torch.rsqrt(var.add_(_LN_EPS))).mul_(g[a:b]).add_(beta[a:b])
+        if self.activation == "relu":
+            u.relu_()  # relu(1) = 1: the whole block, contiguous
+        else:
+            _act(self.activation, u[:, :h], inplace=True)
+
+    @torch.no_grad()
+    def evaluate_states(self, x: torch.Tensor, chunk: int = 0, workers: int = 1) -> torch.Tensor:
         """Values ``(K, ...)`` of tray states ``(..., 24)`` through this ensemble's ``obs_set``."""
         if self.obs_set is None:
             raise InputError("this ensemble has no obs_set: call evaluate() on observations instead")
-        return self.evaluate(observe(x, self.obs_set), chunk=chunk)
+        return self.evaluate(observe(x, self.obs_set), chunk=chunk, workers=workers)
 
-    def flops_per_state(self) -> int:
-        """Multiply-adds x 2 of one state through all K members (biases, activations not counted)."""
+    def flops_per_state(self, members: int = 0) -> int:
+        """FLOPs of one state through the first ``members`` members (0: all K): 2 per multiply-add
+        of the network's weight matrices, every layer. Biases, activations, the normaliser and the
+        fast path's constant units are not counted (the figure is the network's, not the kernel's)."""
         sizes = (self.D, *self.hidden, 1)
-        return 2 * self.K * sum(sizes[i] * sizes[i + 1] for i in range(len(sizes) - 1))
+        M = self.K if members <= 0 else min(int(members), self.K)
+        return 2 * M * sum(sizes[i] * sizes[i + 1] for i in range(len(sizes) - 1))
 
     def extra_repr(self) -> str:
         return (f"K={self.K}, D={self.D}, hidden={list(self.hidden)}, activation={self.activation}, "
                 f"layer_norm={self.layer_norm}, obs_set={self.obs_set}")
 
 
-def ensemble_timing(model: ValueEnsemble, B: int, chunk: int = 512, repeats: int = 20,
-                    warmup: int = 3) -> dict[str, float]:
+def ensemble_timing(model: ValueEnsemble, B: int, chunk: int = 0, repeats: int = 20,
+                    warmup: int = 3, workers: int = 1) -> dict[str, float]:
     """Median wall time of ``model.evaluate`` on ``B`` random states and the GFLOP/s it achieves."""
     dev = model.device
     x = torch.randn(B, model.D, device=dev, generator=None) * model.in_scale + model.in_shift
@@ -277,7 +450,7 @@ def ensemble_timing(model: ValueEnsemble, B: int, chunk: int = 512, repeats: int
         if dev.type == "cuda":
             torch.cuda.synchronize()
         t0 = time.perf_counter()
-        model.evaluate(x, chunk=chunk)
+        model.evaluate(x, chunk=chunk, workers=workers)
         if dev.type == "cuda":
             torch.cuda.synchronize()
         if i >= warmup:
@@ -287,6 +460,6 @@ def ensemble_timing(model: ValueEnsemble, B: int, chunk: int = 512, repeats: int
             "gflops": model.flops_per_state() * B / med / 1e9}
 
 
-def ensemble_gflops(model: ValueEnsemble, B: int, chunk: int = 512, repeats: int = 20) -> float:
+def ensemble_gflops(model: ValueEnsemble, B: int, chunk: int = 0, repeats: int = 20) -> float:
     """Achieved GFLOP/s of ``model.evaluate`` on ``B`` states (median of ``repeats`` runs)."""
     return ensemble_timing(model, B, chunk=chunk, repeats=repeats)["gflops"]

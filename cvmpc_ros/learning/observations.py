@@ -27,7 +27,7 @@ cached per torch device), so the MPC can call it on all N*H rollout states every
 
 from __future__ import annotations
 
-from typing import overload
+from typing import Any, overload
 
 import numpy as np
 import torch
@@ -116,6 +116,28 @@ def observe(x: torch.Tensor | np.ndarray, obs_set: str) -> torch.Tensor | np.nda
     if isinstance(x, torch.Tensor):
         return x.index_select(-1, obs_index(obs_set, x.device))
     return np.take(np.asarray(x), OBS_INDEX[check_obs_set(obs_set)], axis=-1)
+
+
+def observe_columns(tray: Any, obs_set: str, out: torch.Tensor) -> torch.Tensor:
+    """Write the observation of tray states features-first: ``out[f, ...]`` = feature ``f``.
+
+    ``tray`` is anything with the fields of a :class:`~cvmpc_ros.robot.kinematics.TrayState`
+    (``p, v, w, a, alpha`` ``(..., 3)``, ``R`` ``(..., 3, 3)``); ``out`` is ``(D', ...)`` with
+    ``D' >= D`` rows and the trays' batch shape after them (rows from D on are left as they are, e.g.
+    the constant-one row of :meth:`ValueEnsemble.input_columns`). One strided copy per part, no
+    gather: the batched kinematics keeps its states last, so each copy reads contiguous memory.
+    Returns ``out``.
+    """
+    row = 0
+    for part in OBS_PARTS[check_obs_set(obs_set)]:
+        x = getattr(tray, part)
+        if part == "R":  # rows R00, R01, ... (row-major)
+            out[row : row + 9].view(3, 3, *x.shape[:-2]).copy_(x.movedim((-2, -1), (0, 1)))
+            row += 9
+        else:
+            out[row : row + 3].copy_(x.movedim(-1, 0))
+            row += 3
+    return out
 
 
 def state_from_tray(

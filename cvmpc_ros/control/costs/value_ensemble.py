@@ -21,7 +21,7 @@ import torch
 from cvmpc_ros.control.trajectory import RolloutTrajectory
 from cvmpc_ros.errors import ConfigError
 from cvmpc_ros.learning.ensemble import ValueEnsemble
-from cvmpc_ros.learning.observations import obs_index
+from cvmpc_ros.learning.observations import observe_columns
 from cvmpc_ros.yamlio import ranged
 
 PESSIMISM = ("isp", "pwp")
@@ -36,12 +36,16 @@ class ValueEnsembleCostConfig:
     #: [-] discount of the H-step return, in (0, 1] like any discount (0: the model's training gamma)
     gamma: float = ranged(0.0, ge=0.0, le=1.0)
     stride: int = ranged(1, ge=1)  #: [-] query V at every stride-th horizon step, weighted by stride (cost / stride)
-    chunk: int = ranged(512, ge=1)  #: [-] states per batched ensemble pass (cache-sized chunks are fastest)
+    #: [-] states per tile of the ensemble pass (0: all, split so that the members per tile keep
+    #: a tile's activations in cache; ValueEnsemble.evaluate_columns)
+    chunk: int = ranged(0, ge=0)
     model: str = ""  #: model path ('' = the shipped default)
     obs: str = ""  #: the observation set the controller expects ('' = whatever the model has)
     kind: str = "value_ensemble"  #: the model kind: 'value_ensemble' or 'cost_ensemble'
-    threads: int = ranged(0, ge=0)  #: [-] torch threads for the ensemble pass only (0: the process's setting).
-    #: The MPC's many small kernels run fastest on 1 thread, the ensemble's matmuls on 2.
+    #: [-] threads for the ensemble pass only, each running torch single-threaded on its share of
+    #: the members (0: as many as the process's torch threads; 1: in the caller, on its torch
+    #: threads). The MPC's many small kernels run fastest on 1 thread, the ensemble on every core.
+    threads: int = ranged(0, ge=0)
 
 
 class ValueEnsembleCost:
@@ -71,14 +75,16 @@ class ValueEnsembleCost:
         if cfg.obs and cfg.obs != model.obs_set:
             raise ConfigError(f"the controller expects observations '{cfg.obs}' but the model was trained on "
                               f"'{model.obs_set}'", field="value_ensemble.obs")
+        if cfg.chunk < 0 or cfg.threads < 0:
+            bad = "chunk" if cfg.chunk < 0 else "threads"
+            raise ConfigError(f"must be >= 0, got {getattr(cfg, bad)}", field=f"value_ensemble.{bad}")
         if cfg.members < 0 or cfg.members > model.K:
             raise ConfigError(f"K = {cfg.members} members asked for, the model has {model.K}",
                               field="value_ensemble.members")
         self.cfg = cfg
         self.K = cfg.members or model.K
         self.model = model.to(device=device, dtype=dtype).eval()
-        self._members = torch.arange(self.K, device=device)
-        self._full = self.K == model.K
+        self.model.packed()  # the inference weights, built now rather than in the first step
         gamma = cfg.gamma if cfg.gamma > 0 else train_gamma
         steps = torch.arange(0, horizon, cfg.stride, device=device)
         self._steps = steps  # (Hs,) the queried horizon steps
@@ -86,39 +92,47 @@ class ValueEnsembleCost:
         # the full return), so the term keeps its scale whatever the stride.
         self._disc = (cfg.stride * gamma ** steps.to(dtype)).to(dtype)  # (Hs,)
         self._inv_lam = 1.0 / cfg.lam
-        self._obs_idx = obs_index(model.obs_set, device)
         self._combine = self._isp if cfg.pessimism == "isp" else self._pwp
-        self._evaluate = self._evaluate_threads if cfg.threads > 0 else self._evaluate_plain
+        self._cols: torch.Tensor | None = None  # the (D + 1, N Hs) observation columns, reused
         self.obs_set = model.obs_set
         self.horizon = horizon
 
+    def columns(self, traj: RolloutTrajectory) -> torch.Tensor:
+        """(D + 1, N, Hs) the observations of the queried steps, features first, last row ones
+        (the layout of ValueEnsemble.evaluate_columns), written into a buffer kept between calls."""
+        t = traj.tray
+        N = t.p.shape[0]
+        Hs = self._steps.shape[0]
+        cols = self._cols
+        if cols is None or cols.shape[1] != N * Hs or cols.dtype != self.model.in_shift.dtype:
+            cols = self._cols = self.model.input_columns(N * Hs)
+        view = cols.view(-1, N, Hs)
+        s = self.cfg.stride
+        sub = t if s == 1 else t._replace(**{f: getattr(t, f)[:, ::s] for f in t._fields})  # views, no copy
+        observe_columns(sub, self.obs_set, view)
+        return view
+
+    @property
+    def workers(self) -> int:
+        """Threads of the ensemble pass (``threads``, or the process's torch threads when 0)."""
+        return self.cfg.threads or torch.get_num_threads()
+
+    def ensemble_pass(self, cols: torch.Tensor) -> torch.Tensor:
+        """(K, ...) the K members' values of the columns ``cols`` ``(D + 1, ...)`` (:meth:`columns`)."""
+        v = self.model.evaluate_columns(cols.reshape(cols.shape[0], -1), chunk=self.cfg.chunk, members=self.K,
+                                        workers=self.workers)
+        return v.view(self.K, *cols.shape[1:])
+
     def values(self, traj: RolloutTrajectory) -> torch.Tensor:
         """(K, N, Hs) member values at the queried steps."""
-        t = traj.tray
-        s = self._steps
-        # The observation sets use R (row-major), v and a; build just the features we need.
-        x = torch.cat([t.p[:, s], t.R[:, s].flatten(-2), t.v[:, s], t.w[:, s], t.a[:, s], t.alpha[:, s]], dim=-1)
-        obs = x.index_select(-1, self._obs_idx)
-        v = self._evaluate(obs)  # (K_model, N, Hs)
-        return v if self._full else v.index_select(0, self._members)
-
-    def _evaluate_plain(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.model.evaluate(obs, chunk=self.cfg.chunk)
-
-    def _evaluate_threads(self, obs: torch.Tensor) -> torch.Tensor:
-        before = torch.get_num_threads()
-        torch.set_num_threads(self.cfg.threads)
-        try:
-            return self.model.evaluate(obs, chunk=self.cfg.chunk)
-        finally:
-            torch.set_num_threads(before)
+        return self.ensemble_pass(self.columns(traj))
 
     def _isp(self, v: torch.Tensor) -> torch.Tensor:
-        G = (v * self._disc).sum(-1)  # (K, N)
+        G = torch.mv(v.reshape(-1, v.shape[-1]), self._disc).view(v.shape[:-1])  # (K, N)
         return torch.logsumexp(G * self._inv_lam, dim=0)
 
     def _pwp(self, v: torch.Tensor) -> torch.Tensor:
-        return (torch.logsumexp(v * self._inv_lam, dim=0) * self._disc).sum(-1)
+        return torch.mv(torch.logsumexp(v * self._inv_lam, dim=0), self._disc)
 
     def pessimistic_return(self, traj: RolloutTrajectory) -> torch.Tensor:
         """(N,) G_pess of each rollout."""
