@@ -238,20 +238,25 @@ class TrajectoryExecutor:
 
         ``not_before`` (not a JTC rule; a simulator's reset): a valid stamped trajectory whose first
         point lies before it was computed for the robot before it was moved, and is ignored
-        (counted in ``stats.ignored``; returns False).
+        (counted in ``stats.ignored``; returns False). It is not checked against ``now``: the clock
+        jumped at the reset (by up to ``sim_bridge.node.RESET_CLOCK_GRID``), so it usually ends
+        before ``now`` — not a fault of its sender.
 
         Raises:
             TrajectoryRejected: JTC would drop it; nothing changes but ``stats``.
         """
         if isinstance(raw, JointTrajectory):
             raw = raw.to_raw(self.cfg.joint_names)
+        pts = raw.points
+        before_reset = (not_before is not None and raw.stamp != 0.0 and len(pts) > 0
+                        and raw.stamp + pts[0].time_from_start < not_before)
         try:
-            traj = validate(raw, self.cfg, now)
+            traj = validate(raw, self.cfg, -math.inf if before_reset else now)
         except TrajectoryRejected as e:
             self.stats.rejected += 1
             self.stats.last_rejection = e.reason
             raise
-        if not_before is not None and traj.stamp != 0.0 and traj.stamp + float(traj.times[0]) < not_before:
+        if before_reset:
             self.stats.ignored += 1
             return False
         self.stats.received += 1
@@ -365,8 +370,8 @@ class TrajectoryExecutor:
 
 class OnClock:
     """An executor read on another clock: ``update(t)`` asks ``executor`` at ``t + offset`` — the
-    simulator's time 0 is the robot clock's ``offset`` (``CLOCK_START`` plus the simulated time
-    before the last reset), as :meth:`Simulator.follow` expects."""
+    simulator's time 0 is the robot clock's ``offset`` (the clock at the simulator's last reset,
+    ``CLOCK_START`` at the first), as :meth:`Simulator.follow` expects."""
 
     def __init__(self, executor: TrajectoryExecutor, offset: float):
         self.executor = executor

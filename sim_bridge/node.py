@@ -9,9 +9,18 @@ simulation clock and the ground truth of the tray and the object. All stamps are
 ``/clock`` it publishes; the controller times itself by the joint states' stamps, other nodes may
 use ``use_sim_time:=true``): it starts at :data:`sim_bridge.simulator.CLOCK_START` (a JTC reads a
 zero stamp as "now") and never runs backwards: ``~/reset`` restarts the simulator and the executor
-(holding the start configuration) and the published time jumps ``RESET_GAP`` (0.1 s) ahead, so that
-a trajectory still in flight from before the reset (its first point earlier) is told apart and
-ignored — the robot was moved under it. A message is validated against the
+(holding the start configuration) and, if the simulation ran since the last reset, the published
+time jumps to the next multiple of ``RESET_CLOCK_GRID`` (100 s) at least ``RESET_GAP`` (0.1 s)
+ahead. A stamped trajectory still in flight from before the reset (its first point more than half
+the gap before it) is told apart and ignored, not judged against the new clock — the robot was
+moved under it. And every episode after a reset starts at a round clock value that does not depend
+on how long the one before ran (how many periods a controller answered while braking is a matter of
+process timing): the emulated JTC and a controller compute with absolute clock times, whose
+rounding differs from one offset to the next at 1e-16, which an MPC can amplify; with the same
+clock values a lockstep run repeats bit for bit (the goals of ``cvmpc demo`` start at 101, 201,
+301, ... s while each runs under 99.9 s). Such a jump is over a second (unless an episode ended
+within a second below a multiple of 100 s), so a controller starts a new time grid at the reset
+state (:mod:`cvmpc_ros.control.loop`). A message is validated against the
 simulation clock at its arrival; a rejected one is logged with JTC's reason and counted on
 ``/diagnostics``.
 
@@ -45,6 +54,7 @@ Topics, services and parameters are listed in :data:`HELP` (``sim_bridge --help`
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import sys
 import threading
@@ -75,7 +85,11 @@ Subscribes:
                      message replaces the running one; the last point is held
   /goal_pose         geometry_msgs/PoseStamped  only shown as a marker
 Services:
-  ~/reset            std_srvs/Trigger           put robot and object back to the start
+  ~/reset            std_srvs/Trigger           put robot and object back to the start; if the
+                     simulation ran, the clock jumps to the next multiple of 100 s at least 0.1 s
+                     ahead (each episode then starts at a round clock value, so a lockstep run
+                     repeats bit for bit) and a stamped trajectory whose first point lies more
+                     than 0.05 s before that is ignored (the robot was moved under it)
 Parameters (--ros-args -p NAME:=VALUE, or --params-file config/sim_bridge.yaml):
   object             object name or YAML path (default 'cube')
   start              start configuration 'center' or 'left' (default 'center')
@@ -103,8 +117,25 @@ def rejection_kind(reason: str) -> str:
     return _NUMBER.sub("#", reason)
 
 
-#: [s] the simulated clock's jump at ~/reset (see SimBridge._reset)
+#: [s] the least jump of the robot clock at a ~/reset after motion: a trajectory whose first point
+#: lies more than half of it before the reset was computed before it and is ignored
 RESET_GAP = 0.1
+#: [s] a ~/reset after motion puts the robot clock on the next multiple of this (at least RESET_GAP
+#: ahead), so that every episode after a reset starts at the same round clock value whatever the
+#: one before it left (how many periods the controller answered while braking depends on process
+#: timing): the JTC's and the controller's absolute clock times then round alike from one run to
+#: the next, and a lockstep run repeats bit for bit
+RESET_CLOCK_GRID = 100.0
+
+
+def offset_after_reset(t_offset: float, sim_time: float) -> float:
+    """[s] The robot clock at a ``~/reset`` minus ``CLOCK_START``, from ``t_offset``, the same at the
+    previous reset, and ``sim_time``, the simulated time since it: unchanged if the simulation has
+    not run (nothing to tell apart), else the next multiple of :data:`RESET_CLOCK_GRID` at least
+    :data:`RESET_GAP` ahead of the clock now."""
+    if sim_time <= 0.0:
+        return t_offset
+    return math.ceil((t_offset + sim_time + RESET_GAP) / RESET_CLOCK_GRID) * RESET_CLOCK_GRID
 
 
 def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
@@ -188,8 +219,12 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 joint_names=tuple(self.names), update_period=self.h,
                 interpolate_from_desired_state=from_desired,
                 allow_nonzero_velocity_at_trajectory_end=nonzero_end, cmd_timeout=cmd_timeout))
-            self.reset_at = CLOCK_START  #: [s] robot clock of the last reset
-            self.t_offset = 0.0  # [s] simulation time before the last reset (the clock never goes back)
+            #: [s] robot clock of the last reset that moved the clock (None: none yet): a stamped
+            #: trajectory whose first point lies more than RESET_GAP / 2 before it is ignored
+            self.reset_at: float | None = None
+            #: [s] robot clock of the last reset minus CLOCK_START: 0 or a multiple of RESET_CLOCK_GRID
+            #: (the clock never goes back)
+            self.t_offset = 0.0
             self.clocked = OnClock(self.jtc, CLOCK_START)
             self.max_catchup = max(1, round(0.1 / self.h))  #: [steps] beyond this the sim clock slows down
             self.marker_every = max(1, round(1.0 / (marker_rate * self.h)))  #: [steps]
@@ -243,11 +278,13 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             return time.monotonic()
 
         def _reset(self) -> StepResult:
-            # the clock jumps RESET_GAP ahead across a reset: the first state after it carries a new
-            # stamp, and a message still in flight from before it (its first point more than half the
-            # gap before the reset) is told apart and dropped — the robot was moved under it
-            self.t_offset += self.sim.time + (RESET_GAP if self.sim.time > 0.0 else 0.0)
-            self.reset_at = CLOCK_START + self.t_offset
+            # after motion the clock jumps to the next RESET_CLOCK_GRID multiple, at least RESET_GAP
+            # ahead: the first state after it carries a new stamp, a message still in flight from
+            # before it (its first point more than half the gap before the reset) is told apart and
+            # dropped — the robot was moved under it — and the episode starts at a round clock value
+            offset = offset_after_reset(self.t_offset, self.sim.time)
+            if offset != self.t_offset:
+                self.t_offset, self.reset_at = offset, CLOCK_START + offset
             res = self.sim.reset(start=self.start)
             self.clocked.offset = CLOCK_START + self.t_offset
             self.jtc.reset(res.q, self.now())  # holding the start, nothing pending
@@ -294,7 +331,8 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             raw = joint_trajectory_msg_to_raw(msg)
             with self.lock:
                 try:  # taken at the next update (JTC)
-                    taken = self.jtc.receive(raw, now=self.now(), not_before=self.reset_at - RESET_GAP / 2)
+                    not_before = None if self.reset_at is None else self.reset_at - RESET_GAP / 2
+                    taken = self.jtc.receive(raw, now=self.now(), not_before=not_before)
                 except TrajectoryRejected as exc:
                     self._log_rejection(exc.reason)
                     return

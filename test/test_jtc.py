@@ -459,6 +459,27 @@ def test_reset_holds_at_rest() -> None:
     np.testing.assert_array_equal(r[:, 1:], 0.0)
 
 
+def test_trajectory_from_before_a_reset_is_ignored_not_rejected() -> None:
+    """``not_before`` (a simulator's reset, its clock jumped from ~10 s to 101 s): a stamped
+    trajectory whose first point lies before it is ignored even though it ends before ``now`` (the
+    jump, not its sender, put it in the past); a malformed one is still rejected; a zero stamp or
+    one stamped after the reset is taken."""
+    q0 = _rng(17).normal(0.0, 0.5, NQ)
+    ex = TrajectoryExecutor(CFG)
+    ex.reset(q0, 101.0)
+    old = _good_raw()  # 10.02 .. 10.12: wholly in the past at 101
+    with pytest.raises(TrajectoryRejected, match="ends in the past"):
+        validate(old, CFG, 101.0)
+    assert ex.receive(old, 101.0, not_before=101.0 - 0.05) is False
+    assert (ex.stats.ignored, ex.stats.rejected, ex.stats.received) == (1, 0, 0) and ex.holding
+    with pytest.raises(TrajectoryRejected, match="not strictly increasing"):
+        ex.receive(_with_point(old, 2, time_from_start=old.points[1].time_from_start), 101.0, not_before=100.95)
+    assert (ex.stats.ignored, ex.stats.rejected) == (1, 1)
+    assert ex.receive(_traj(_rng(18), stamp=101.0, q0=q0), 101.0, not_before=100.95) is True
+    assert ex.receive(_traj(_rng(19), q0=q0), 101.0, not_before=100.95) is True  # stamp 0: "now"
+    assert (ex.stats.ignored, ex.stats.received) == (1, 2)
+
+
 @pytest.mark.parametrize("interp", [True, False])
 def test_run_equals_n_updates(interp: bool) -> None:
     rng = _rng(16)

@@ -23,7 +23,7 @@ from cvmpc_ros.control.joint_trajectory import rolling
 from cvmpc_ros.nodes.processes import interrupt, node_command
 from cvmpc_ros.robot.config import load_panda_config
 from sim_bridge.jtc import JtcConfig, TrajectoryRejected, validate
-from sim_bridge.node import rejection_kind
+from sim_bridge.node import RESET_CLOCK_GRID, RESET_GAP, offset_after_reset, rejection_kind
 
 REPO = Path(__file__).resolve().parents[1]
 PERIOD = 0.02  # [s] control period of config/sim.yaml
@@ -67,6 +67,24 @@ def test_clock_start_is_the_evaluations() -> None:
     from sim_bridge import simulator
 
     assert simulator.CLOCK_START == episode.CLOCK_START == CLOCK_START
+
+
+def test_reset_puts_the_clock_on_round_values() -> None:
+    """~/reset after motion: the clock lands on the next multiple of 100 s at least RESET_GAP on,
+    whatever the episode before left (so each episode starts at the same clock value); a reset
+    without motion keeps it."""
+    assert RESET_CLOCK_GRID == 100.0 and RESET_GAP == 0.1
+    assert offset_after_reset(0.0, 0.0) == 0.0  # the bridge's own first reset, or one without motion
+    first = offset_after_reset(0.0, 12.34)
+    second = offset_after_reset(first, 7.02)
+    assert (first, second) == (100.0, 200.0)  # exactly: the clock reads CLOCK_START + 100, + 200
+    assert offset_after_reset(second, 0.0) == 200.0
+    # however long the episode (as long as it is under 99.9 s), the same value
+    assert {offset_after_reset(100.0, t) for t in (0.02, 3.3, 7.54, 99.88)} == {200.0}
+    # never less than RESET_GAP on: a message from before the reset is still told apart
+    assert offset_after_reset(0.0, 99.95) == 200.0 and offset_after_reset(0.0, 99.8) == 100.0
+    for t_off, t in ((0.0, 99.85), (100.0, 99.95), (200.0, 1e-3)):
+        assert offset_after_reset(t_off, t) - (t_off + t) >= RESET_GAP - 1e-12
 
 
 def test_rejection_kind_ignores_numbers() -> None:
@@ -216,7 +234,8 @@ def _call_reset(ros: dict[str, Any], reset: Any) -> None:
 def test_lockstep_follows_rolling_trajectories_with_ground_truth_and_reset(ros: dict[str, Any]) -> None:
     """Each rolling trajectory (the rest of a min-jerk motion of joint 1, stamped with the newest
     state's time) advances exactly one control period; the joints follow it and hold its end;
-    ground truth comes once per period; ~/reset puts the robot back and the clock keeps counting."""
+    ground truth comes once per period; ~/reset puts the robot back, the clock on to the next multiple
+    of 100 s, and a message from before it is ignored."""
     lis, pub, reset, names, home = _start(ros)
     q0, _, t0 = lis.states[-1]
     assert t0 == pytest.approx(CLOCK_START, abs=1e-9), "the clock starts at CLOCK_START"
@@ -249,18 +268,27 @@ def test_lockstep_follows_rolling_trajectories_with_ground_truth_and_reset(ros: 
     assert lis.diag("rejected") == "0" and lis.diag("mode") == "sync"
     assert lis.diag("tracking") == "computed_torque"
 
-    # ~/reset puts joint 1 back (and the clock keeps counting)
-    _call_reset(ros, reset)
-    m = len(lis.states)
-    _spin_until(ros, lambda: len(lis.states) > m, 5.0, "a state after the reset")
-    q_r, dq_r, t_r = lis.states[-1]
+    # ~/reset puts joint 1 back; the clock goes on to the next multiple of 100 s (exactly)
+    def reset_state() -> tuple[np.ndarray, np.ndarray, float]:
+        _call_reset(ros, reset)
+        m = len(lis.states)
+        _spin_until(ros, lambda: len(lis.states) > m, 5.0, "a state after the reset")
+        return lis.states[-1]
+
+    q_r, dq_r, t_r = reset_state()
     np.testing.assert_allclose(q_r, home, atol=1e-9)
     np.testing.assert_allclose(dq_r, 0.0, atol=1e-12)
-    assert t_r >= stamps[-1]
+    assert t_r == CLOCK_START + 100.0
+    # a message computed before the reset (stamped on the old clock) is ignored, not rejected
+    pub.publish(_rolling_msg(stamps[-1], home, N_MOVE + N_HOLD, names))
+    _spin_until(ros, lambda: lis.diag("ignored_before_reset") == "1", 5.0, "/diagnostics ignored_before_reset = 1")
+    assert lis.diag("rejected") == "0" and lis.states[-1][2] == t_r
     # the executor holds the new start: a message stamped after the reset moves from there
     pub.publish(_rolling_msg(t_r, home, 0, names))
     _spin_until(ros, lambda: lis.states[-1][2] > t_r + 1e-6, 10.0, "the state after the reset's first message")
     assert abs(lis.states[-1][0][0] - home[0]) < 1e-3
+    # a second reset after that one period: the next round value
+    assert reset_state()[2] == CLOCK_START + 200.0
     ts = [s[2] for s in lis.states]
     assert np.all(np.diff(ts) >= 0.0), "the clock ran backwards"
 
@@ -384,9 +412,9 @@ def test_real_time_states_markers_trajectory_hold_and_reset(ros: dict[str, Any])
     assert "Non-finite positions" in lis.diag("last_rejection")
     assert abs(lis.states[-1][0][0] - home[0] - DELTA) < 2e-3, "the rejected message moved the robot"
 
-    t_before = lis.states[-1][2]
-    _call_reset(ros, reset)
-    _spin_until(ros, lambda: lis.states[-1][2] > t_before + 0.1, 5.0, "0.1 s of states after the reset")
+    _call_reset(ros, reset)  # the clock goes on to CLOCK_START + 100 s
+    _spin_until(ros, lambda: lis.states[-1][2] > CLOCK_START + 100.1, 5.0, "0.1 s of states after the reset")
+    assert lis.states[-1][2] < CLOCK_START + 110.0
     np.testing.assert_allclose(lis.states[-1][0], home, atol=1e-3)  # the executor holds the new start
     ts = [s[2] for s in lis.states]
     assert np.all(np.diff(ts) >= 0.0), "/joint_states ran backwards"
