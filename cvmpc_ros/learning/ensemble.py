@@ -61,6 +61,7 @@ _LN_EPS = 1e-5  #: F.layer_norm's default, as in net()
 class _Packed(NamedTuple):
     key: tuple[object, ...]  #: what the weights were built from (pointers, versions, dtypes, devices)
     mats: list[torch.Tensor]  #: per layer, bias and the constant unit folded in (ValueEnsemble.packed)
+    member: list[list[torch.Tensor]]  #: per layer, the K members' (out, in) views of ``mats``
     ln: list[tuple[torch.Tensor, torch.Tensor]]  #: per hidden layer, (K, h, 1) LayerNorm gain, shift
 
 
@@ -310,7 +311,8 @@ class ValueEnsemble(nn.Module):
                     g = getattr(self, f"ln{li}_g").detach().transpose(1, 2).to(dt).contiguous()  # (K, h, 1)
                     b = getattr(self, f"ln{li}_b").detach().transpose(1, 2).to(dt).contiguous()
                     ln.append((g, b))
-        self._packed = _Packed(key, mats, ln)
+        member = [list(mats[0].split(self.hidden[0] + 1)), *[list(mt.unbind(0)) for mt in mats[1:]]]
+        self._packed = _Packed(key, mats, member, ln)
         return self._packed
 
     def input_columns(self, B: int) -> torch.Tensor:
@@ -381,30 +383,60 @@ class ValueEnsemble(nn.Module):
         return g, c
 
     def _run(self, pk: _Packed, xa: torch.Tensor, out: torch.Tensor, k0: int, k1: int, g: int, c: int) -> None:
-        """Members ``k0..k1-1`` of all columns of ``xa`` into ``out[k0:k1]`` ``(n, 1, B)``, tile by tile."""
+        """Members ``k0..k1-1`` of all columns of ``xa`` into ``out[k0:k1]`` ``(n, 1, B)``, tile by tile.
+
+        A one-member tile is plain ``mm`` calls on per-member views made once at packing (at 5
+        kernels per tile and ~80 tiles per pass, the Python work per call is a tenth of the pass)."""
         B = xa.shape[1]
         width = max(self.hidden) + 1
         g = min(g, k1 - k0)
-        bufs = [torch.empty(g * width * c, dtype=xa.dtype, device=xa.device) for _ in range(2)]
+        flat = [torch.empty(g * width * c, dtype=xa.dtype, device=xa.device) for _ in range(2)]
+        rows = [h + 1 for h in self.hidden]
+        out_rows = out.unbind(0)  # (1, B) each
+        views: dict[tuple[int, int], list[tuple[torch.Tensor, torch.Tensor]]] = {}
+        plain_relu = self.activation == "relu" and not self.layer_norm
         for s in range(0, B, c):
             e = min(s + c, B)
-            xc = xa[:, s:e]
             n_c = e - s
+            xc = xa if n_c == B else xa[:, s:e]
             for a in range(k0, k1, g):
                 b = min(a + g, k1)
                 n = b - a
-                rows = self.hidden[0] + 1
-                h = torch.mm(pk.mats[0][a * rows : b * rows], xc, out=bufs[0][: n * rows * n_c].view(n * rows, n_c))
-                u = h.view(n, rows, n_c)
-                self._activate(pk, u, 0, a, b)
-                for li in range(1, len(self.hidden)):
-                    rows = self.hidden[li] + 1
-                    u = torch.bmm(pk.mats[li][a:b], u, out=bufs[li % 2][: n * rows * n_c].view(n, rows, n_c))
-                    self._activate(pk, u, li, a, b)
+                vv = views.get((n, n_c))
+                if vv is None:  # per layer, (n, rows, c) and (n rows, c) views of its buffer
+                    vv = []
+                    for li, r in enumerate(rows):
+                        f = flat[li % 2][: n * r * n_c]
+                        vv.append((f.view(n, r, n_c), f.view(n * r, n_c)))
+                    views[(n, n_c)] = vv
+                if n == 1:
+                    u = torch.mm(pk.member[0][a], xc, out=vv[0][1])
+                    if plain_relu:
+                        u.relu_()
+                    else:
+                        self._activate(pk, vv[0][0], 0, a, b)
+                    for li in range(1, len(rows)):
+                        u = torch.mm(pk.member[li][a], u, out=vv[li][1])
+                        if plain_relu:
+                            u.relu_()
+                        else:
+                            self._activate(pk, vv[li][0], li, a, b)
+                    if n_c == B:
+                        torch.mm(pk.member[-1][a], u, out=out_rows[a])
+                    else:
+                        out_rows[a][:, s:e] = torch.mm(pk.member[-1][a], u)
+                    continue
+                bv = [v3 for v3, _ in vv]
+                torch.mm(pk.mats[0][a * rows[0] : b * rows[0]], xc, out=vv[0][1])
+                u3 = bv[0]
+                self._activate(pk, u3, 0, a, b)
+                for li in range(1, len(rows)):
+                    u3 = torch.bmm(pk.mats[li][a:b], u3, out=bv[li])
+                    self._activate(pk, u3, li, a, b)
                 if n_c == B:
-                    torch.bmm(pk.mats[-1][a:b], u, out=out[a:b])
+                    torch.bmm(pk.mats[-1][a:b], u3, out=out[a:b])
                 else:
-                    out[a:b, :, s:e] = torch.bmm(pk.mats[-1][a:b], u)
+                    out[a:b, :, s:e] = torch.bmm(pk.mats[-1][a:b], u3)
 
     def _activate(self, pk: _Packed, u: torch.Tensor, li: int, a: int, b: int) -> None:
         """In place: (LayerNorm and) the activation of hidden layer ``li`` on ``u`` ``(n, h + 1, c)``,
