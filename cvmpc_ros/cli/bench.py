@@ -31,6 +31,9 @@ def register(sub: Any) -> None:
     p.add_argument("--json", type=Path, default=None, help="write every printed figure here")
     p.add_argument("--steps", type=int, default=100, help="MPC steps timed per controller")
     p.add_argument("--threads", type=int, default=2, help="torch intra-op threads (default 2: this machine's cores)")
+    p.add_argument("--mpc-threads", type=int, default=1,
+                   help="torch intra-op threads of the mpc_step and ensemble sections (default 1: as the controller "
+                        "node runs, its torch_threads; the ensemble pass itself uses value_ensemble.threads workers)")
     p.add_argument("--device", default="cpu")
     p.add_argument("--only", nargs="*", default=None,
                    choices=("kinematics", "physics", "tracking", "mpc_step", "optimizer", "ensemble"),
@@ -42,7 +45,7 @@ def register(sub: Any) -> None:
                         "horizon step, as in the paper; default: each YAML's)")
     p.add_argument("--chunk", type=int, default=None, help="override value_ensemble.chunk (0: auto tiles)")
     p.add_argument("--ensemble-threads", type=int, default=None,
-                   help="override value_ensemble.threads (0: as many as --threads)")
+                   help="override value_ensemble.threads (0: as many as --mpc-threads)")
     p.set_defaults(func=run)
 
 
@@ -324,7 +327,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"optimizer   overhead (N 200, H 20, trivial cost) {ob['overhead_ms']:.2f} ms / step")
     over = {"stride": args.stride, "chunk": args.chunk, "threads": args.ensemble_threads}
     if "ensemble" in want:
+        torch.set_num_threads(args.mpc_threads)  # the term as the node runs it (its pass: value_ensemble.threads)
         en = bench_ensemble(args.device, **over)
+        torch.set_num_threads(args.threads)
         mm = bench_matmul(device=args.device)
         lm = bench_layer_matmuls(en["K"], en["sizes"], en["states"], device=args.device)
         en["matmul_gflops"] = mm["gflops"]
@@ -347,14 +352,16 @@ def run(args: argparse.Namespace) -> int:
               f"{en['gflops_per_cpu_s']:.0f} vs the matmul's {mm['gflops_per_cpu_s']:.0f} GFLOP/s = "
               f"{100 * en['cpu_share_of_matmul']:.0f} %")
     if "mpc_step" in want:
+        torch.set_num_threads(args.mpc_threads)
         ms = bench_mpc_steps(args.device, args.steps, args.controllers, **over)
+        torch.set_num_threads(args.threads)
         res["mpc_step"] = ms
         for name, m in ms.items():
             val = (f"  value term {m['value_ms']:5.1f} ms (stride {m['stride']}, chunk {m['chunk']}, "
                    f"{m['ensemble_threads']} worker(s))" if "value_ms" in m else "")
             print(f"mpc_step    {name:<16} median {m['median_ms']:5.1f} ms  p95 {m['p95_ms']:5.1f} ms  "
                   f"whole period (step + plan + tail) median {m['tick_median_ms']:5.1f} ms  p95 "
-                  f"{m['tick_p95_ms']:5.1f} ms  N {m['N']} H {m['H']} {m['device']}  = "
+                  f"{m['tick_p95_ms']:5.1f} ms  N {m['N']} H {m['H']} {m['device']} {m['threads']} thread(s)  = "
                   f"{100 * m['budget_share']:.0f} % of the 20 ms budget{val}")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
