@@ -285,25 +285,29 @@ class ValueEnsemble(nn.Module):
         if pk is not None and pk.key == key:
             return pk
         with torch.no_grad():
-            dt = self.in_shift.dtype
-            ws = [getattr(self, f"w{li}").detach().double() for li in range(self.n_layers)]
-            bs = [getattr(self, f"b{li}").detach().double() for li in range(self.n_layers)]
-            inv = 1.0 / self.in_scale.double()
-            bs[0] = bs[0] - torch.matmul((self.in_shift.double() * inv)[None, None, :], ws[0])
+            dt, dev = self.in_shift.dtype, self.device
+
+            def f64(name: str) -> torch.Tensor:  # on the CPU: not every device has float64
+                return getattr(self, name).detach().to("cpu", torch.float64)
+
+            ws = [f64(f"w{li}") for li in range(self.n_layers)]
+            bs = [f64(f"b{li}") for li in range(self.n_layers)]
+            inv = 1.0 / f64("in_scale")
+            bs[0] = bs[0] - torch.matmul((f64("in_shift") * inv)[None, None, :], ws[0])
             ws[0] = ws[0] * inv[None, :, None]
-            ws[-1] = ws[-1] * self.out_scale.double()
-            bs[-1] = bs[-1] * self.out_scale.double() + self.out_shift.double()
+            ws[-1] = ws[-1] * f64("out_scale")
+            bs[-1] = bs[-1] * f64("out_scale") + f64("out_shift")
             mats = []
             for li in range(self.n_layers):
                 w, b = ws[li], bs[li]  # (K, in, out), (K, 1, out)
                 last = li == self.n_layers - 1
                 n_out = w.shape[2] + (0 if last else 1)
-                a = torch.zeros(self.K, n_out, w.shape[1] + 1, dtype=torch.float64, device=w.device)
+                a = torch.zeros(self.K, n_out, w.shape[1] + 1, dtype=torch.float64)
                 a[:, : w.shape[2], :-1] = w.transpose(1, 2)
                 a[:, : w.shape[2], -1] = b[:, 0]
                 if not last:
                     a[:, -1, -1] = 1.0  # the constant unit: 1 in, 1 out
-                mats.append(a.to(dt).contiguous())
+                mats.append(a.to(dev, dt).contiguous())
             mats[0] = mats[0].reshape(-1, self.D + 1)  # all members in one GEMM
             ln = []
             if self.layer_norm:
