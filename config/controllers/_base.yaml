@@ -18,10 +18,11 @@ mppi:
   iterations: 2             # two MPPI iterations per period: the final settle (docs/agile-motion.md)
 rollout: {dt: 0.02, n_uniform: 10, dt_max: 0.1}
 # the goal: distance, a level tray at rest near it, and the approach profile (cvmpc_ros/control/costs/goal.py):
-# v_ref = min(0.8 m/s, sqrt(2 * 1.5 m/s^2 * d), d / 0.15 s) toward the goal (docs/agile-motion.md)
+# v_ref = min(0.7 m/s, sqrt(2 * 1.5 m/s^2 * d), d / 0.15 s) toward the goal, its error priced pseudo-Huber
+# (quadratic below 0.15 m/s, linear above) (docs/agile-motion.md)
 goal: {weight: 100.0, terminal_weight: 300.0, level_weight: 2000.0, level_radius: 0.1, rest_weight: 50.0,
-       approach_weight: 300.0, approach_acceleration: 1.5, approach_speed: 0.8, approach_time_constant: 0.15,
-       approach_radius: 0.5}
+       approach_weight: 300.0, approach_acceleration: 1.5, approach_speed: 0.7, approach_time_constant: 0.15,
+       approach_radius: 0.5, approach_huber: 0.15}
 joint_limits: {weight: 1000.0, position_margin: 0.1, velocity_fraction: 0.9}
 stop: {weight: 100.0, acceleration_fraction: 0.5}
 manipulability: {weight: 30.0, threshold: 0.04}

@@ -24,6 +24,10 @@ class GoalCostConfig:
     approach_speed: float = ranged(0.8, gt=0.0, le=2.0)  #: [m/s] cruise speed: the profile's cap
     approach_time_constant: float = ranged(0.15, gt=0.0, le=5.0)  #: [s] tau of the final d / tau (it divides)
     approach_radius: float = ranged(0.5, ge=0.0, le=1.0)  #: [m] rho: angular rate w counts as speed rho ||w||
+    #: [m/s] delta: the approach error e is priced 2 delta^2 (sqrt(1 + e^2 / delta^2) - 1), about e^2 below
+    #: delta and 2 delta e above, so a reference far from the current speed (the start of a long move) pulls
+    #: no harder than that against the stability terms
+    approach_huber: float = ranged(0.15, gt=0.0, le=10.0)
 
 
 class GoalCost:
@@ -31,8 +35,8 @@ class GoalCost:
     (level_weight * (1 - cos tilt)) at rest (rest_weight * ||[v; w]||), both ramped in linearly
     from ``level_radius`` to the goal.
 
-    The approach term, approach_weight * (||v_h - v_ref(p_h)||^2 + rho^2 ||w_h||^2), asks for one
-    smooth motion into the goal: v_ref points at the goal with the speed
+    The approach term, approach_weight * huber(||v_h - v_ref(p_h)||^2 + rho^2 ||w_h||^2) (quadratic
+    below ``approach_huber``, linear above), asks for one smooth motion into the goal: v_ref points at the goal with the speed
     min(approach_speed, sqrt(2 a d), d / tau) at distance d — cruise, a constant deceleration a
     that ends at rest on the goal, and for the last 2 a tau^2 a first-order settle (time constant
     tau) so that the speed goes to zero smoothly instead of with the sqrt's infinite slope. A pure
@@ -52,6 +56,7 @@ class GoalCost:
         self._terminal = float(cfg.terminal_weight)
         self._approach = float(cfg.approach_weight) > 0.0  # decided here: no branch per call on weights
         self._rho2 = float(cfg.approach_radius) ** 2
+        self._delta2 = float(cfg.approach_huber) ** 2  # pseudo-Huber 2 delta^2 (sqrt(1 + e^2 / delta^2) - 1)
 
     def __call__(self, traj: RolloutTrajectory) -> torch.Tensor:
         cfg = self.cfg
@@ -64,7 +69,8 @@ class GoalCost:
         w2 = tray.w.square().sum(-1)
         if self._approach:
             dv2 = (tray.v - self.reference_velocity(tray.p, traj.goal, d)).square().sum(-1)
-            c = c + cfg.approach_weight * (dv2 + self._rho2 * w2)
+            e2 = dv2 + self._rho2 * w2
+            c = c + (2.0 * cfg.approach_weight * self._delta2) * (torch.sqrt(1.0 + e2 / self._delta2) - 1.0)
         else:
             dv2 = tray.v.square().sum(-1)
         twist = torch.sqrt(dv2 + w2 + 1e-12)
