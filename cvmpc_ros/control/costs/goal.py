@@ -36,8 +36,8 @@ class GoalCost:
     from ``level_radius`` to the goal.
 
     The approach term, approach_weight * huber(||v_h - v_ref(p_h)||^2 + rho^2 ||w_h||^2) (quadratic
-    below ``approach_huber``, linear above), asks for one smooth motion into the goal: v_ref points at the goal with the speed
-    min(approach_speed, sqrt(2 a d), d / tau) at distance d — cruise, a constant deceleration a
+    below ``approach_huber``, linear above), asks for one smooth motion into the goal: v_ref points
+    at the goal with the speed min(approach_speed, sqrt(2 a d), d / tau) at distance d — cruise, a constant deceleration a
     that ends at rest on the goal, and for the last 2 a tau^2 a first-order settle (time constant
     tau) so that the speed goes to zero smoothly instead of with the sqrt's infinite slope. A pure
     distance cost has the same pull at every distance and needs the rest term to stop, which also
