@@ -37,15 +37,15 @@ class GoalCost:
 
     The approach term, approach_weight * huber(||v_h - v_ref(p_h)||^2 + rho^2 ||w_h||^2) (quadratic
     below ``approach_huber``, linear above), asks for one smooth motion into the goal: v_ref points
-    at the goal with the speed min(approach_speed, sqrt(2 a d), d / tau) at distance d — cruise, a constant deceleration a
-    that ends at rest on the goal, and for the last 2 a tau^2 a first-order settle (time constant
-    tau) so that the speed goes to zero smoothly instead of with the sqrt's infinite slope. A pure
-    distance cost has the same pull at every distance and needs the rest term to stop, which also
-    brakes the approach far from the goal; this reference says how fast to be at every distance.
-    With it on, the rest term measures the twist relative to the reference, [v - v_ref; w], the
-    same at the goal (v_ref = 0 there) but no longer a brake on an approach that follows the
-    profile. The angular part (rho) keeps the tray from spinning about the vertical on the way,
-    which nothing else prices and which the at-rest test counts.
+    at the goal with the speed min(approach_speed, sqrt(2 a d), d / tau) at distance d — cruise, a
+    constant deceleration a that ends at rest on the goal, and for the last 2 a tau^2 a first-order
+    settle (time constant tau), so that the speed goes to zero smoothly instead of with the sqrt's
+    infinite slope. A pure distance cost has the same pull at every distance and needs the rest
+    term to stop, which also brakes the approach far from the goal; this reference says how fast
+    to be at every distance. With it on, the rest term measures the twist relative to the
+    reference, [v - v_ref; w]: the same at the goal (v_ref = 0 there), but no brake on an approach
+    that follows the profile. The angular part (rho) keeps the tray from spinning about the
+    vertical on the way, which nothing else prices and which the at-rest test counts.
     """
 
     name: ClassVar[str] = "goal"
