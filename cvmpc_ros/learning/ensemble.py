@@ -23,9 +23,10 @@ the normaliser and every bias folded in, so each layer is a single GEMM with no 
 pass; one state per column (the layout the batched kinematics produces, so the observation is
 a few strided copies, :func:`~cvmpc_ros.learning.observations.observe_columns`); tiles of members
 x states sized to stay in L2; and optionally the members split over single-threaded workers.
-Measured here (2 cores, K = 80, (32, 32), 4,000 states): about 2.5x the previous batched
-``baddbmm`` pass over (K, chunk, h) intermediates, whose bias broadcasts (``copy_``) and
-per-chunk kernels took more time than its GEMMs.
+Measured here (K = 80, (32, 32), the 4,000 states of one stride-1 CV-MPC pass, one thread):
+~10.6 ms, ~90 GFLOP/s, about 60 % of this CPU's one-thread 2048² float32 matmul; the previous
+batched ``baddbmm`` pass over (K, chunk, h) intermediates took 21-35 ms (about 28 %), a third of
+it in the ``copy_`` of broadcast biases and expanded inputs.
 """
 
 from __future__ import annotations
