@@ -11,5 +11,7 @@ value_ensemble:
                             #   on goal seed 0 and held-out seed 1, scripts/eval-pessimism.sh)
   pessimism: isp
   weight: 10.0              # Eq. 2 has no lambda prefactor: the term's strength is weight / lambda (5)
-  stride: 4                 # V at every 4th horizon step (x 4): a quarter of the ensemble cost, for 50 Hz on 2 CPU cores
-  chunk: 128                # states per batched ensemble pass (fastest on this CPU)
+  stride: 2                 # V at every 2nd horizon step (x 2): with two MPPI iterations per period the step
+                            #   at stride 1 takes 29 ms on 2 CPU cores, over the 20 ms budget (docs/agile-motion.md)
+  chunk: 0                  # auto tiles of members x states sized for the L2 cache
+  threads: 2                # the ensemble pass on two single-threaded workers (the node runs torch on one)

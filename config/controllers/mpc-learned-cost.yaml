@@ -9,5 +9,6 @@ value_ensemble:
   lam: 1.0                  # lambda, the pessimism temperature (paper: 20)
   pessimism: isp
   weight: 100.0
-  stride: 4                 # V at every 4th horizon step (x 4): a quarter of the ensemble cost, for 50 Hz on 2 CPU cores
-  chunk: 128                # states per batched ensemble pass (fastest on this CPU)
+  stride: 2                 # as cvmpc: every 2nd horizon step (x 2), for the 20 ms budget with two MPPI iterations
+  chunk: 0                  # auto tiles
+  threads: 2                # two single-threaded workers for the ensemble pass
