@@ -2,7 +2,7 @@
 """Print the README's result tables (markdown) from the eval JSONs in results/ (written by cvmpc eval):
 
     scripts/results-table.py            # all tables
-    scripts/results-table.py main       # one of: main, franka_pid, heldout, pessimism, realtime
+    scripts/results-table.py main       # one of: main, franka_pid, heldout, left, pessimism, realtime
 """
 
 import json
@@ -79,6 +79,22 @@ def heldout() -> None:
               f"| {num(q, 'time_ratio_median')} | {num(q, 'v_max_median')} / {num(q, 'v_max_max')} |")
 
 
+def left() -> None:
+    """The 'left' start (scripts/eval-left.sh): success, time, peak speed and the largest tilt of any
+    episode (the cube's static friction angle is atan 0.3 = 16.7 deg)."""
+    print("| controller (start `left`) | success % | time to goal median / p95 [s] | time / t_min | "
+          "peak ‖v‖ median [m/s] | α_max max [deg] | failures |")
+    print("|---|---|---|---|---|---|---|")
+    for name in ("mpc-friction", "cvmpc"):
+        r = load(root / f"left-{name}-cube.json")
+        if r is None:
+            continue
+        q = distribution(r)
+        tilt = max(e["alpha_max_deg"] for e in r["episodes"])
+        print(f"| `{name}` | {100 * r['success_rate']:.1f} | {num(q, 'time_s_median')} / {num(q, 'time_s_p95')} "
+              f"| {num(q, 'time_ratio_median')} | {num(q, 'v_max_median')} | {tilt:.1f} | {fails(r)} |")
+
+
 def mcnemar(b: int, c: int) -> float:
     """Exact two-sided McNemar p-value of b : c discordant pairs."""
     n = b + c
@@ -130,7 +146,7 @@ def realtime() -> None:
 
 
 TABLES = {"main": lambda: metrics_table(root), "franka_pid": lambda: metrics_table(root / "franka_pid"),
-          "heldout": heldout, "pessimism": pessimism, "realtime": realtime}
+          "heldout": heldout, "left": left, "pessimism": pessimism, "realtime": realtime}
 
 if __name__ == "__main__":
     for name in sys.argv[1:] or list(TABLES):
