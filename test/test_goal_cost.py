@@ -29,7 +29,7 @@ def test_reference_speed_is_cap_then_constant_deceleration_then_first_order() ->
     p = torch.tensor([[0.3, 0.1, 0.5]], dtype=torch.float64)
     goal = torch.tensor([0.6, -0.3, 0.5], dtype=torch.float64)
     d = torch.linalg.vector_norm(p - goal, dim=-1)
-    v = cost.reference_velocity(p, goal, d)
+    v = cost.reference_velocity(goal - p, d)
     assert torch.allclose(torch.linalg.vector_norm(v, dim=-1), torch.tensor([vmax], dtype=torch.float64))
     assert torch.allclose(v / vmax, (goal - p) / d.unsqueeze(-1))
 

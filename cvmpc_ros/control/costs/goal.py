@@ -19,7 +19,7 @@ class GoalCostConfig:
     level_weight: float = ranged(0.0, ge=0.0)  #: [-] on (1 - cos tilt) within ``level_radius`` of the goal
     level_radius: float = ranged(0.1, gt=0.0)  #: [m] (> 0: the ramp divides by it)
     rest_weight: float = ranged(0.0, ge=0.0)  #: [s/m] on ||[v; w]|| within ``level_radius`` of the goal
-    approach_weight: float = ranged(0.0, ge=0.0)  #: [s^2/m^2] on ||v - v_ref(p)||^2, the speed profile
+    approach_weight: float = ranged(0.0, ge=0.0)  #: [s^2/m^2] on huber(||v - v_ref(p)||^2 + rho^2 ||w||^2)
     approach_acceleration: float = ranged(1.5, gt=0.0, le=20.0)  #: [m/s^2] deceleration a of sqrt(2 a d)
     approach_speed: float = ranged(0.8, gt=0.0, le=2.0)  #: [m/s] cruise speed: the profile's cap
     approach_time_constant: float = ranged(0.15, gt=0.0, le=5.0)  #: [s] tau of the final d / tau (it divides)
@@ -61,14 +61,15 @@ class GoalCost:
     def __call__(self, traj: RolloutTrajectory) -> torch.Tensor:
         cfg = self.cfg
         tray = traj.tray
-        d = norm(tray.p - traj.goal)  # (N, H) [m]
+        to_goal = traj.goal - tray.p  # (N, H, 3) [m]
+        d = norm(to_goal)  # (N, H) [m]
         c = cfg.weight * d
         c[:, -1] = c[:, -1] + self._terminal * d[:, -1]
         near = torch.clamp(1.0 - d / cfg.level_radius, min=0.0)
         tilt = 1.0 - tray.R[..., 2, 2]
         w2 = tray.w.square().sum(-1)
         if self._approach:
-            dv2 = (tray.v - self.reference_velocity(tray.p, traj.goal, d)).square().sum(-1)
+            dv2 = (tray.v - self.reference_velocity(to_goal, d)).square().sum(-1)
             e2 = dv2 + self._rho2 * w2
             c = c + (2.0 * cfg.approach_weight * self._delta2) * (torch.sqrt(1.0 + e2 / self._delta2) - 1.0)
         else:
@@ -82,7 +83,7 @@ class GoalCost:
         s = torch.minimum(torch.sqrt(2.0 * cfg.approach_acceleration * d), d / cfg.approach_time_constant)
         return torch.clamp(s, max=cfg.approach_speed)
 
-    def reference_velocity(self, p: torch.Tensor, goal: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
-        """(..., 3) [m/s] toward ``goal`` (3,) at :meth:`reference_speed` from positions ``p``
-        (..., 3) [m] at distances ``d`` (...,) [m]."""
-        return (goal - p) * (self.reference_speed(d) / (d + 1e-9)).unsqueeze(-1)
+    def reference_velocity(self, to_goal: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
+        """(..., 3) [m/s] along ``to_goal`` (..., 3) [m] (goal - p, the offset the distance cost
+        already has) at :meth:`reference_speed` of its norm ``d`` (...,) [m]."""
+        return to_goal * (self.reference_speed(d) / (d + 1e-9)).unsqueeze(-1)
