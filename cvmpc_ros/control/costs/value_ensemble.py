@@ -22,7 +22,7 @@ from cvmpc_ros.control.trajectory import RolloutTrajectory
 from cvmpc_ros.errors import ConfigError
 from cvmpc_ros.learning.ensemble import ValueEnsemble
 from cvmpc_ros.learning.observations import observe_columns
-from cvmpc_ros.yamlio import ranged
+from cvmpc_ros.yamlio import check_ranges, ranged
 
 PESSIMISM = ("isp", "pwp")
 
@@ -75,9 +75,7 @@ class ValueEnsembleCost:
         if cfg.obs and cfg.obs != model.obs_set:
             raise ConfigError(f"the controller expects observations '{cfg.obs}' but the model was trained on "
                               f"'{model.obs_set}'", field="value_ensemble.obs")
-        if cfg.chunk < 0 or cfg.threads < 0:
-            bad = "chunk" if cfg.chunk < 0 else "threads"
-            raise ConfigError(f"must be >= 0, got {getattr(cfg, bad)}", field=f"value_ensemble.{bad}")
+        check_ranges(cfg, None, "value_ensemble.")  # the declared ranges, for a config not read from a file
         if cfg.members < 0 or cfg.members > model.K:
             raise ConfigError(f"K = {cfg.members} members asked for, the model has {model.K}",
                               field="value_ensemble.members")
