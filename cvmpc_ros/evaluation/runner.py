@@ -104,6 +104,15 @@ def _run_one(args: tuple[int, list[float]]) -> tuple[int, EpisodeResult]:
     return i, res
 
 
+def run_episode_task(cfg: EvalConfig, i: int, goal: list[float]) -> tuple[int, EpisodeResult]:
+    """Episode ``i`` of ``cfg`` (to ``goal``) in this process: the unit of work of a pool or a Ray task.
+    The controller, simulator and object are built for ``cfg`` on the first call and kept for the
+    next calls with the same ``cfg``; an episode's result does not depend on what ran before it."""
+    if _WORKER.get("cfg") != cfg:
+        _init_worker(cfg, threads=1)
+    return _run_one((i, goal))
+
+
 def tracking_mode(cfg: EvalConfig) -> str:
     """The tracking mode the episodes ran with."""
     if cfg.tracking is not None:
@@ -135,6 +144,12 @@ def evaluate(cfg: EvalConfig, progress: Callable[[int, EpisodeResult], None] | N
         if progress is not None:
             progress(i, r)
     episodes = [results[i] for i in sorted(results)]
+    return eval_summary(cfg, episodes), episodes
+
+
+def eval_summary(cfg: EvalConfig, episodes: list[EpisodeResult]) -> dict[str, object]:
+    """The JSON of ``cvmpc eval --json``: the settings, :func:`summarize` of ``episodes`` (in
+    episode order) and every episode."""
     summary: dict[str, object] = {
         "controller": cfg.controller, "object": cfg.object, "seed": cfg.seed, "start": cfg.start,
         "mu_nominal": cfg.mu, "time_limit_s": cfg.time_limit, "model": cfg.model, "lam": cfg.lam,
@@ -142,4 +157,4 @@ def evaluate(cfg: EvalConfig, progress: Callable[[int, EpisodeResult], None] | N
     }
     summary.update(summarize(episodes))
     summary["episodes"] = [e.to_json() for e in episodes]
-    return summary, episodes
+    return summary
