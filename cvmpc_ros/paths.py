@@ -37,7 +37,7 @@ def _ament_share() -> Path | None:
 
 @lru_cache(maxsize=1)
 def config_dir() -> Path:
-    """The directory holding ``panda.yaml``, ``objects/``, ``controllers/``, ..."""
+    """The directory holding ``robots/panda.yaml``, ``objects/``, ``controllers/``, ..."""
     env = os.environ.get("CVMPC_CONFIG_DIR")
     candidates: list[Path] = []
     if env:
@@ -48,7 +48,7 @@ def config_dir() -> Path:
     candidates.append(Path(sys.prefix) / "share" / PACKAGE / "config")
     candidates.append(Path(__file__).resolve().parent.parent / "config")
     for c in candidates:
-        if (c / "panda.yaml").is_file():
+        if (c / "robots" / "panda.yaml").is_file():
             return c
     raise NotFoundError("config directory", " | ".join(str(c) for c in candidates))
 

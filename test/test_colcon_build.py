@@ -81,5 +81,5 @@ def test_share_directory_found_by_ament_index(install_tree: Path) -> None:
     share, cfg, mod = r.stdout.split()
     assert Path(share) == prefix / "share" / "cvmpc_ros"
     assert Path(cfg) == Path(share) / "config", f"config resolved to {cfg}, not the share dir {share}"
-    assert (Path(cfg) / "panda.yaml").is_file() and any((Path(cfg) / "objects").glob("*.yaml"))
+    assert (Path(cfg) / "robots" / "panda.yaml").is_file() and any((Path(cfg) / "objects").glob("*.yaml"))
     assert Path(mod).is_relative_to(prefix), f"imported the source tree's package, not the install: {mod}"

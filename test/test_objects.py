@@ -100,7 +100,7 @@ def test_missing_object_file_is_not_found(tmp_path: Path) -> None:
 
 
 def test_panda_config_with_missing_urdf(tmp_path: Path) -> None:
-    data = yaml.safe_load((config_dir() / "panda.yaml").read_text())
+    data = yaml.safe_load((config_dir() / "robots" / "panda.yaml").read_text())
     data["robot"]["urdf"] = str(tmp_path / "does_not_exist.urdf")
     path = tmp_path / "panda.yaml"
     path.write_text(yaml.safe_dump(data))

@@ -1,36 +1,39 @@
-"""The Pinocchio model of the Panda with locked fingers and the tray frame.
+"""The Pinocchio model of a robot profile (Panda, FR3) with locked fingers and the tray frame.
 
 This is the single source of the robot's geometry: the batched torch kinematics
 (:mod:`cvmpc_ros.robot.kinematics`) are derived from it, and the MuJoCo scene compiles the
-same URDF.
+same URDF text (:meth:`RobotConfig.urdf_text`: the profile's file, renamed to the arm prefix and
+with the hand added where the file lacks it, or a running robot's ``robot_description``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from cvmpc_ros.errors import ConfigError
-from cvmpc_ros.robot.config import PandaConfig, load_panda_config
+from cvmpc_ros.robot.config import DEFAULT_ROBOT, RobotConfig, load_robot_config
 
 TRAY_FRAME = "tray"
 
 
 @dataclass(frozen=True)
-class PandaModel:
+class RobotModel:
     """A reduced (7-DoF) Pinocchio model with a ``tray`` frame.
 
     Attributes:
-        model: pinocchio.Model with nq = nv = 7 (fingers locked).
+        model: pinocchio.Model with nq = nv = 7 (fingers locked); its position limits are the
+            profile's datasheet range where the profile gives one (FR3), else the URDF's.
         tray_frame_id: index of the tray frame in ``model.frames``.
-        config: the PandaConfig it was built from.
+        config: the RobotConfig it was built from.
     """
 
     model: pin.Model
     tray_frame_id: int
-    config: PandaConfig
+    config: RobotConfig
 
     @property
     def nq(self) -> int:
@@ -38,12 +41,12 @@ class PandaModel:
 
     @property
     def q_lower(self) -> np.ndarray:
-        """(nq,) [rad] lower position limits from the URDF."""
+        """(nq,) [rad] lower position limits (datasheet where the profile gives them, else the URDF's)."""
         return np.array(self.model.lowerPositionLimit, dtype=np.float64)
 
     @property
     def q_upper(self) -> np.ndarray:
-        """(nq,) [rad] upper position limits from the URDF."""
+        """(nq,) [rad] upper position limits (datasheet where the profile gives them, else the URDF's)."""
         return np.array(self.model.upperPositionLimit, dtype=np.float64)
 
     def tray_state(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> dict[str, np.ndarray]:
@@ -72,37 +75,74 @@ class PandaModel:
         }
 
 
-def build_panda_model(config: PandaConfig | None = None) -> PandaModel:
-    """Load the URDF with Pinocchio, lock the fingers, and add the tray frame.
+#: the old name, kept for the code written when the Panda was the only robot
+PandaModel = RobotModel
+
+
+def build_robot_model(config: RobotConfig | str | Path | None = None) -> RobotModel:
+    """Load the profile's URDF with Pinocchio, lock the fingers, and add the tray frame.
+
+    Args:
+        config: a RobotConfig, a profile name / path (:func:`load_robot_config`), or None (the Panda).
 
     Raises:
-        ConfigError: a joint or frame named in the config does not exist in the URDF.
+        ConfigError: a joint or frame named in the config does not exist in the URDF, or the URDF's
+            actuated joints are not the profile's (a ``robot_description`` with other names).
     """
-    cfg = config if config is not None else load_panda_config()
-    full = pin.buildModelFromUrdf(str(cfg.urdf))
+    cfg = config if isinstance(config, RobotConfig) else load_robot_config(
+        DEFAULT_ROBOT if config is None else config)
+    src = cfg.urdf_label
+    field = "robot_description" if cfg.description is not None else "robot.urdf"
+    try:
+        full = pin.buildModelFromXML(cfg.urdf_text())
+    except (RuntimeError, ValueError) as exc:
+        raise ConfigError(f"Pinocchio cannot load {src}: {exc}", path=cfg.source, field=field) from exc
     q_ref = pin.neutral(full)
     lock_ids = []
+    locked = dict(cfg.locked_joints)
     for name, value in cfg.locked_joints:
         if not full.existJointName(name):
-            raise ConfigError(f"joint '{name}' not in {cfg.urdf}", path=cfg.source, field="robot.locked_joints")
+            if cfg.description is not None:
+                continue  # a running robot's description may come without the hand
+            raise ConfigError(f"joint '{name}' not in {src}", path=cfg.source, field="robot.locked_joints")
         jid = full.getJointId(name)
         lock_ids.append(jid)
         q_ref[full.joints[jid].idx_q] = value
+    if cfg.description is not None:
+        # any other movable joint of a robot_description (e.g. the fingers of a hand the profile
+        # does not list) is locked at its value in the profile, else at 0 within its limits
+        for jid in range(1, full.njoints):
+            jname = full.names[jid]
+            if jname in cfg.joint_names or jname in locked or full.joints[jid].nq != 1:
+                continue
+            iq = full.joints[jid].idx_q
+            q_ref[iq] = float(np.clip(0.0, full.lowerPositionLimit[iq], full.upperPositionLimit[iq]))
+            lock_ids.append(jid)
     model = pin.buildReducedModel(full, lock_ids, q_ref)
     names = [model.names[i] for i in range(1, model.njoints)]
     if tuple(names) != cfg.joint_names:
         raise ConfigError(
-            f"URDF's actuated joints {names} differ from the config's {list(cfg.joint_names)}",
+            f"{src}'s actuated joints {names} differ from the profile's {list(cfg.joint_names)}"
+            f" (robot '{cfg.name}', arm_prefix '{cfg.arm_prefix}')",
             path=cfg.source,
-            field="robot.joint_names",
+            field=field if cfg.description is not None else "robot.joint_names",
         )
+    lim = cfg.limits
+    if lim.position_lower is not None and lim.position_upper is not None:
+        model.lowerPositionLimit = np.array(lim.position_lower, dtype=np.float64)
+        model.upperPositionLimit = np.array(lim.position_upper, dtype=np.float64)
     if not model.existFrame(cfg.tray.parent_frame):
         raise ConfigError(
-            f"frame '{cfg.tray.parent_frame}' not in {cfg.urdf}", path=cfg.source, field="tray.parent_frame"
+            f"frame '{cfg.tray.parent_frame}' not in {src}", path=cfg.source, field="tray.parent_frame"
         )
     parent = model.frames[model.getFrameId(cfg.tray.parent_frame)]
     local = pin.SE3(cfg.tray.rotation_matrix(), np.array(cfg.tray.xyz, dtype=np.float64))
     placement = parent.placement * local
     frame = pin.Frame(TRAY_FRAME, parent.parentJoint, placement, pin.FrameType.OP_FRAME)
     fid = model.addFrame(frame)
-    return PandaModel(model=model, tray_frame_id=int(fid), config=cfg)
+    return RobotModel(model=model, tray_frame_id=int(fid), config=cfg)
+
+
+def build_panda_model(config: RobotConfig | None = None) -> RobotModel:
+    """:func:`build_robot_model` under its old name (None: the Panda profile)."""
+    return build_robot_model(config)
