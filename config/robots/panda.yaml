@@ -1,20 +1,27 @@
 # Franka Panda with a tray held between its fingers.
 # Every component (Pinocchio kinematics, batched torch kinematics, the MuJoCo scene, the MPC
-# limits and the safety filter) reads this one file, so they cannot drift apart.
+# limits and the safety filter) reads this one profile, so they cannot drift apart.
 robot:
+  name: panda
   # Empty: the Panda URDF of the PyPI package example-robot-data
-  # (robots/panda_description/urdf/panda.urdf). A path overrides it.
+  # (robots/panda_description/urdf/panda.urdf). A path (relative to this file) overrides it.
   urdf: ""
-  joint_names: [panda_joint1, panda_joint2, panda_joint3, panda_joint4,
-                panda_joint5, panda_joint6, panda_joint7]
+  # Link and joint names below are written without a prefix. urdf_prefix is the one the URDF file
+  # uses; arm_prefix the one the robot publishes (joint_states, trajectories, frames): the URDF's
+  # names are renamed from urdf_prefix to arm_prefix (a node's `arm_prefix` parameter overrides it).
+  urdf_prefix: panda_
+  arm_prefix: panda_
+  joint_names: [joint1, joint2, joint3, joint4, joint5, joint6, joint7]
+  base_frame: link0                # the world frame of goals and /sim/tray_pose
   # Locked (not actuated) joints and their values [m]: the fingers clamp the tray.
-  locked_joints: {panda_finger_joint1: 0.005, panda_finger_joint2: 0.005}
+  locked_joints: {finger_joint1: 0.005, finger_joint2: 0.005}
+  meshes: true                     # the URDF's STL meshes resolve (example-robot-data ships them)
 
 tray:
   # The tray frame: origin at the centre of the tray's top surface, z its outward normal.
   # The plate lies in the hand's x-z plane, clamped by the fingers; its normal is -y of
-  # panda_hand and its x axis points out of the gripper along the hand's z axis.
-  parent_frame: panda_hand
+  # the hand and its x axis points out of the gripper along the hand's z axis.
+  parent_frame: hand
   xyz: [0.0, -0.005, 0.20]          #: [m] tray-surface centre in the parent frame
   # Rotation parent <- tray as a 3x3 matrix, rows of the parent frame.
   rotation: [[0.0, -1.0, 0.0],
