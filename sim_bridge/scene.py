@@ -1,19 +1,22 @@
-"""The MuJoCo waiter scene: the Panda (from the same URDF Pinocchio loads), a tray, an object.
+"""The MuJoCo waiter scene: the robot (from the same URDF Pinocchio loads), a tray, an object.
 
-The robot is compiled by MuJoCo's own URDF importer from the file :class:`PandaConfig` names
-(``cfg.urdf``), so the simulator and the Pinocchio kinematics cannot drift apart. The URDF text
+The robot is compiled by MuJoCo's own URDF importer from the URDF text of the robot profile
+(:meth:`RobotConfig.urdf_text`: the profile's file renamed to the arm prefix, with the hand added
+where the file lacks it, or a ``robot_description``), so the simulator and the Pinocchio
+kinematics cannot drift apart. The URDF text
 is prepared first: the COLLADA visual meshes (MuJoCo cannot read ``.dae``) are dropped, the
 ``package://`` mesh URIs of the STL collision meshes are resolved to absolute paths, and the
-importer is told not to fuse static bodies (so ``panda_hand`` stays a body). The collision meshes
-are kept as visual-only geoms: the arm collides with nothing.
+importer is told not to fuse static bodies (so the hand stays a body). The collision meshes
+are kept as visual-only geoms where the profile's meshes resolve (Panda; the FR3 profile has
+none): the arm collides with nothing.
 
 Scene contents:
 
-- the 7 arm joints ``panda_joint1..7`` (qpos/qvel addresses 0..6) with torque motors limited to
-  the config torque limits; the finger joints are removed and the finger bodies fixed at the
+- the 7 arm joints (``panda_joint1..7``, ``fr3_joint1..7``; qpos/qvel addresses 0..6) with torque
+  motors limited to the config torque limits; the finger joints are removed and the finger bodies fixed at the
   configured (locked) openings;
-- a body ``tray`` welded to ``panda_hand`` at the configured placement (its frame: origin at the
-  centre of the top surface, z the surface normal), with one box geom ``tray_plate``;
+- a body ``tray`` welded to the hand (``panda_hand``, ``fr3_hand``) at the configured placement (its
+  frame: origin at the centre of the top surface, z the surface normal), with one box geom ``tray_plate``;
 - a free body ``object`` (free joint ``object_joint``) whose frame {B} is the centre of the
   object's bottom face (as in :mod:`cvmpc_ros.objects`), with one geom ``object_geom``;
 - one explicit contact pair ``tray_plate``–``object_geom`` with the object's friction mu: it is the
@@ -39,7 +42,7 @@ import numpy as np
 from cvmpc_ros.errors import ConfigError
 from cvmpc_ros.objects import ObjectSpec, load_object
 from cvmpc_ros.paths import config_dir
-from cvmpc_ros.robot.config import PandaConfig, load_panda_config
+from cvmpc_ros.robot.config import DEFAULT_ROBOT, RobotConfig, load_robot_config
 from cvmpc_ros.yamlio import Fields, load_yaml
 
 TRAY_BODY = "tray"
@@ -119,11 +122,11 @@ class Scene:
         spec: the MjSpec it was compiled from (``spec.to_xml()`` gives the MJCF).
         model: the compiled MjModel.
         object: the object on the tray.
-        mount: 'arm' (the Panda holds the tray) or 'slide' (tray on slide joints, no robot).
+        mount: 'arm' (the robot holds the tray) or 'slide' (tray on slide joints, no robot).
         panda: the robot config (also for 'slide', where it gives the tray geometry).
         physics: the physics config.
         tray_body, object_body: body ids.
-        robot_qpos, robot_dof: (7,) int qpos / dof addresses of panda_joint1..7 ('arm'), or of the
+        robot_qpos, robot_dof: (7,) int qpos / dof addresses of the arm joints ('arm'), or of the
             slide joints (3,) ('slide').
         object_qpos: qpos address of the object's free joint (7 entries: pos, quat w-x-y-z).
         object_dof: dof address of the object's free joint (6 entries).
@@ -134,7 +137,7 @@ class Scene:
     model: mujoco.MjModel
     object: ObjectSpec
     mount: str
-    panda: PandaConfig
+    panda: RobotConfig
     physics: PhysicsConfig
     tray_body: int
     object_body: int
@@ -212,8 +215,9 @@ def _resolve_uri(uri: str, urdf: Path) -> Path | None:
     return None
 
 
-def robot_spec(cfg: PandaConfig, *, meshes: bool = True) -> mujoco.MjSpec:
-    """The Panda from ``cfg.urdf`` as an MjSpec: fingers fixed at the locked values, no collisions.
+def robot_spec(cfg: RobotConfig, *, meshes: bool = True) -> mujoco.MjSpec:
+    """The robot of ``cfg`` (:meth:`RobotConfig.urdf_text`) as an MjSpec: fingers fixed at the locked
+    values, no collisions.
 
     Args:
         cfg: the robot config (URDF path, locked joints, joint names).
@@ -224,16 +228,17 @@ def robot_spec(cfg: PandaConfig, *, meshes: bool = True) -> mujoco.MjSpec:
             (robot.locked_joints / robot.joint_names) a configured joint is missing.
     """
     urdf = cfg.urdf
-    text = urdf.read_text()
+    src = cfg.urdf_label
+    text = cfg.urdf_text()
     text = re.sub(r"<visual\b.*?</visual>", "", text, flags=re.S)
-    if not meshes:
+    if not (meshes and cfg.meshes and cfg.description is None):
         text = re.sub(r"<collision\b.*?</collision>", "", text, flags=re.S)
 
     def _sub(m: re.Match[str]) -> str:
         resolved = _resolve_uri(m.group(2), urdf)
         if resolved is None:
             raise ConfigError(
-                f"cannot resolve mesh '{m.group(2)}' of {urdf} (build the scene with meshes=False)",
+                f"cannot resolve mesh '{m.group(2)}' of {src} (build the scene with meshes=False)",
                 path=cfg.source,
                 field="robot.urdf",
             )
@@ -243,16 +248,18 @@ def robot_spec(cfg: PandaConfig, *, meshes: bool = True) -> mujoco.MjSpec:
     compiler = '<mujoco><compiler fusestatic="false" discardvisual="false" strippath="false"/></mujoco>'
     text, n = re.subn(r"(<robot\b[^>]*>)", lambda m: m.group(1) + compiler, text, count=1)
     if n != 1:
-        raise ConfigError(f"no <robot> element in {urdf}", path=cfg.source, field="robot.urdf")
+        raise ConfigError(f"no <robot> element in {src}", path=cfg.source, field="robot.urdf")
     try:
         spec = mujoco.MjSpec.from_string(text)
     except ValueError as exc:
-        raise ConfigError(f"MuJoCo cannot load {urdf}: {exc}", path=cfg.source, field="robot.urdf") from exc
+        raise ConfigError(f"MuJoCo cannot load {src}: {exc}", path=cfg.source, field="robot.urdf") from exc
 
     joints = {j.name: j for j in spec.joints}
     for name, value in cfg.locked_joints:
         if name not in joints:
-            raise ConfigError(f"joint '{name}' not in {urdf}", path=cfg.source, field="robot.locked_joints")
+            if cfg.description is not None or cfg.hand is not None:
+                continue  # a description without the hand, or the profile's added hand (no fingers)
+            raise ConfigError(f"joint '{name}' not in {src}", path=cfg.source, field="robot.locked_joints")
         j = joints.pop(name)
         body = j.parent
         rot = np.zeros(9)
@@ -302,7 +309,7 @@ def _box_inertia(mass: float, size: tuple[float, float, float]) -> list[float]:
 
 def build_scene(
     object_spec: ObjectSpec | str | Path,
-    panda_cfg: PandaConfig | None = None,
+    panda_cfg: RobotConfig | str | Path | None = None,
     *,
     physics: PhysicsConfig | None = None,
     mount: str = "arm",
@@ -312,9 +319,9 @@ def build_scene(
 
     Args:
         object_spec: the object (an ObjectSpec, a shipped name or a YAML path).
-        panda_cfg: robot + tray config (default ``config/panda.yaml``).
+        panda_cfg: robot + tray config: a RobotConfig, a profile name / path (default the Panda).
         physics: MuJoCo options and contact parameters (default ``config/sim.yaml``).
-        mount: 'arm' (the Panda holds the tray) or 'slide' (the tray on x/y/z slide joints).
+        mount: 'arm' (the robot holds the tray) or 'slide' (the tray on x/y/z slide joints).
         meshes: keep the robot's STL meshes as visual geoms.
 
     Returns:
@@ -324,7 +331,8 @@ def build_scene(
         ConfigError / NotFoundError: bad object, robot config or physics config.
     """
     obj = object_spec if isinstance(object_spec, ObjectSpec) else load_object(object_spec)
-    cfg = panda_cfg if panda_cfg is not None else load_panda_config()
+    cfg = panda_cfg if isinstance(panda_cfg, RobotConfig) else load_robot_config(
+        DEFAULT_ROBOT if panda_cfg is None else panda_cfg)
     phys = physics if physics is not None else load_physics_config()
     if mount not in MOUNTS:
         raise ConfigError(f"unknown mount '{mount}'; available: {', '.join(MOUNTS)}", field="mount")
@@ -334,7 +342,7 @@ def build_scene(
         spec = robot_spec(cfg, meshes=meshes)
         parents = {b.name: b for b in spec.bodies}
         if tray_cfg.parent_frame not in parents:
-            raise ConfigError(f"body '{tray_cfg.parent_frame}' not in {cfg.urdf}", path=cfg.source,
+            raise ConfigError(f"body '{tray_cfg.parent_frame}' not in {cfg.urdf_label}", path=cfg.source,
                               field="tray.parent_frame")
         tray = parents[tray_cfg.parent_frame].add_body(name=TRAY_BODY)
         tray.pos = list(tray_cfg.xyz)
@@ -464,7 +472,7 @@ def build_scene(
 
 
 def write_scene_xml(path: str | Path, object_spec: ObjectSpec | str | Path, *,
-                    panda_cfg: PandaConfig | None = None, mount: str = "arm") -> Path:
+                    panda_cfg: RobotConfig | str | Path | None = None, mount: str = "arm") -> Path:
     """Write the scene as a standalone MJCF file that ``mujoco.MjModel.from_xml_path`` loads.
 
     Returns:

@@ -30,7 +30,7 @@ import numpy as np
 from cvmpc_ros.errors import ConfigError, InputError
 from cvmpc_ros.objects import ObjectSpec, load_object
 from cvmpc_ros.paths import config_dir
-from cvmpc_ros.robot.config import NQ, PandaConfig, load_panda_config
+from cvmpc_ros.robot.config import DEFAULT_ROBOT, NQ, RobotConfig, load_robot_config
 from cvmpc_ros.yamlio import Fields, load_yaml
 from sim_bridge.joint_controller import JointControllerConfig, load_joint_controller_config
 from sim_bridge.scene import PhysicsConfig, Scene, build_scene, load_physics_config, object_pose_in_tray
@@ -129,12 +129,15 @@ class Executor(Protocol):
 
 
 class Simulator:
-    """Lockstep MuJoCo simulation of the Panda carrying an object on its tray.
+    """Lockstep MuJoCo simulation of the robot (Panda, FR3) carrying an object on its tray.
 
     Args:
         object: the object (shipped name, YAML path or ObjectSpec); :meth:`reset` may change it.
+        robot: the robot profile: a RobotConfig, a name of ``config/robots/`` or a YAML path
+            (default: ``panda_cfg``, else the Panda).
         panda_cfg, physics, controller, config, tracking_config: the configs (defaults from
-            ``config/``; ``controller`` holds the gains of the computed-torque mode).
+            ``config/``; ``controller`` holds the gains of the computed-torque mode; ``panda_cfg``
+            is the robot config under its old name).
         tracking: overrides ``tracking.mode``: 'computed_torque' or 'franka_pid'.
 
     Raises:
@@ -142,11 +145,15 @@ class Simulator:
             a multiple of the physics timestep.
     """
 
-    def __init__(self, object: str | Path | ObjectSpec = "cube", *, panda_cfg: PandaConfig | None = None,
+    def __init__(self, object: str | Path | ObjectSpec = "cube", *, robot: RobotConfig | str | Path | None = None,
+                 panda_cfg: RobotConfig | None = None,
                  physics: PhysicsConfig | None = None, controller: JointControllerConfig | None = None,
                  config: SimulatorConfig | None = None, tracking: str | None = None,
                  tracking_config: TrackingConfig | None = None):
-        self.panda_cfg = panda_cfg if panda_cfg is not None else load_panda_config()
+        if robot is None:
+            robot = panda_cfg if panda_cfg is not None else DEFAULT_ROBOT
+        #: the robot profile (its old name: the Panda was the only robot)
+        self.panda_cfg = robot if isinstance(robot, RobotConfig) else load_robot_config(robot)
         self.physics = physics if physics is not None else load_physics_config()
         self.controller_cfg = controller if controller is not None else load_joint_controller_config()
         self.config = config if config is not None else load_simulator_config()
@@ -202,7 +209,7 @@ class Simulator:
 
         Args:
             object: a new object (name, YAML path or ObjectSpec); None keeps the current one.
-            start: a home name of ``config/panda.yaml`` ('center', 'left') or a (7,) q [rad].
+            start: a home name of the robot profile ('center', 'left') or a (7,) q [rad].
             seed: recorded; the simulation is deterministic and the seed perturbs nothing, so the
                 same seed and commands give identical trajectories.
 

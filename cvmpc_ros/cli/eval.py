@@ -9,6 +9,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from cvmpc_ros.cli.robot_option import add_robot_argument
+
 
 def register(sub: Any) -> None:
     p = sub.add_parser(
@@ -46,6 +48,7 @@ def register(sub: Any) -> None:
                         "franka_ros2's effort PID of fr3_arm_controller (default: config/sim.yaml)")
     p.add_argument("--workers", type=int, default=1, help="processes to spread episodes over")
     p.add_argument("--device", default="cpu", help="torch device for the MPC (cpu, cuda)")
+    add_robot_argument(p)
     p.add_argument("--json", type=Path, default=None, help="write the summary and episodes here")
     p.add_argument("--plot", type=Path, default=None, help="PNG of tilt, speed, slip over time")
     p.set_defaults(func=run)
@@ -86,11 +89,11 @@ def run(args: argparse.Namespace) -> int:
     # Fail fast on a bad name/object/config, before any worker starts.
     obj = load_object(args.object)
     make_controller(args.controller, obj, mu=args.mu, model=args.model, lam=args.lam, members=args.members,
-                    weight=args.weight, device=args.device)
+                    weight=args.weight, device=args.device, robot=args.robot)
     cfg = EvalConfig(controller=str(args.controller), object=str(args.object), episodes=args.episodes,
                      seed=args.seed, start=args.start, time_limit=args.time_limit, mu=args.mu,
                      workers=args.workers, device=args.device, model=args.model, lam=args.lam,
-                     members=args.members, weight=args.weight, tracking=args.tracking)
+                     members=args.members, weight=args.weight, tracking=args.tracking, robot=str(args.robot))
     bar = tqdm(total=args.episodes, desc=f"eval {args.controller}", unit="ep", file=sys.stderr)
     n_ok = 0
 
@@ -108,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     q = summary["distribution"]
     assert isinstance(m, dict) and isinstance(rate, float) and isinstance(q, dict)
     rows = [
-        ("controller", str(args.controller)), ("object", f"{obj.name} (mu {obj.mu})"),
+        ("controller", str(args.controller)), ("robot", str(args.robot)), ("object", f"{obj.name} (mu {obj.mu})"),
         ("episodes", f"{len(episodes)} (seed {args.seed}, start {args.start})"),
         ("success", f"{100 * rate:.1f} %  failures: {summary['failures'] or '-'}"),
         ("alpha_max [deg]", _fmt(m["alpha_max_deg"])), ("||v||_max [m/s]", _fmt(m["v_max"])),

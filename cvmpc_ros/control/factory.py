@@ -14,7 +14,8 @@ from cvmpc_ros.devices import check_device
 from cvmpc_ros.errors import NotFoundError
 from cvmpc_ros.objects import ObjectSpec, load_object
 from cvmpc_ros.paths import config_dir
-from cvmpc_ros.robot.model import PandaModel, build_panda_model
+from cvmpc_ros.robot.config import RobotConfig
+from cvmpc_ros.robot.model import RobotModel, build_robot_model
 
 #: The shipped default models, by kind, relative to the config directory.
 DEFAULT_MODELS = {"value_ensemble": "models/cvmpc_cube", "cost_ensemble": "models/learned_cost_cube"}
@@ -48,11 +49,13 @@ def value_cost(spec: ControllerSpec, device: torch.device, dtype: torch.dtype) -
 
 def make_controller(name: str | Path, obj: str | Path | ObjectSpec | None, *, mu: float | None = None,
                     model: str | None = None, lam: float | None = None, members: int | None = None,
-                    weight: float | None = None, panda: PandaModel | None = None, workspace: Workspace | None = None,
-                    device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32) -> WaiterController:
+                    weight: float | None = None, panda: RobotModel | None = None, workspace: Workspace | None = None,
+                    device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32,
+                    robot: str | Path | RobotConfig | None = None) -> WaiterController:
     """The controller ``name`` believing ``obj``'s properties (``mu`` overrides its nominal mu);
     ``model``/``lam``/``members``/``weight`` override a CV-MPC controller's model path, lambda, K and
-    value-term weight.
+    value-term weight. The robot: ``panda`` (a built model), else the profile ``robot`` (a name of
+    ``config/robots/``, a YAML path or a RobotConfig; None: the Panda).
 
     Raises:
         NotFoundError: unknown controller, object or model (lists the available names).
@@ -62,5 +65,5 @@ def make_controller(name: str | Path, obj: str | Path | ObjectSpec | None, *, mu
     dev = check_device(device)
     spec = load_controller_spec(name, mu=mu, model=model, lam=lam, members=members, weight=weight)
     o = obj if isinstance(obj, ObjectSpec) or obj is None else load_object(obj)
-    return WaiterController(spec, panda or build_panda_model(), o, workspace or load_workspace(),
+    return WaiterController(spec, panda or build_robot_model(robot), o, workspace or load_workspace(),
                             device=dev, dtype=dtype, extra_costs=value_cost(spec, dev, dtype))

@@ -30,16 +30,18 @@ class EvalConfig:
     members: int | None = None  #: CV-MPC controllers: K override
     weight: float | None = None  #: CV-MPC controllers: value-term weight override
     tracking: str | None = None  #: the simulated arm's joint tracking (None: config/sim.yaml's)
+    robot: str = "panda"  #: robot profile: a name of config/robots/ or a YAML path
 
 
-def start_position(start: str = "center") -> np.ndarray:
-    """(3,) [m] the tray's position at the start configuration ``start`` (the kinematic model's)."""
+def start_position(start: str = "center", robot: str = "panda") -> np.ndarray:
+    """(3,) [m] the tray's position at the start configuration ``start`` of the profile ``robot``
+    (the kinematic model's)."""
     import torch
 
     from cvmpc_ros.robot.kinematics import TrayKinematics
-    from cvmpc_ros.robot.model import build_panda_model
+    from cvmpc_ros.robot.model import build_robot_model
 
-    panda = build_panda_model()
+    panda = build_robot_model(robot)
     q0 = torch.tensor(panda.config.home_q(start))
     return TrayKinematics(panda, dtype=torch.float64).pose(q0)[0].numpy()  # type: ignore[no-any-return]
 
@@ -48,7 +50,7 @@ def episode_goals(cfg: EvalConfig) -> list[np.ndarray]:
     """The episode goals: uniform in the workspace box, from ``cfg.seed`` alone."""
     from cvmpc_ros.control.workspace import load_workspace
 
-    start_p = start_position(cfg.start)
+    start_p = start_position(cfg.start, cfg.robot)
     ws = load_workspace()
     rng = np.random.default_rng(cfg.seed)
     return [ws.sample(rng, start_p, cfg.start) for _ in range(cfg.episodes)]
@@ -66,7 +68,7 @@ def summary_distribution(summary: dict[str, Any]) -> dict[str, float]:
 
     episodes = [EpisodeResult.from_json(e) for e in summary["episodes"]]
     if any(math.isnan(e.t_min_s) for e in episodes):
-        p0 = start_position(str(summary.get("start", "center")))
+        p0 = start_position(str(summary.get("start", "center")), str(summary.get("robot", "panda")))
         a_max = load_object(str(summary["object"])).mu * load_physics_config().gravity
         for e in episodes:
             if math.isnan(e.t_min_s):
@@ -82,14 +84,16 @@ def _init_worker(cfg: EvalConfig, threads: int) -> None:
 
     from cvmpc_ros.control.factory import make_controller
     from cvmpc_ros.objects import load_object
+    from cvmpc_ros.robot.model import build_robot_model
     from sim_bridge.simulator import Simulator
 
     torch.set_num_threads(threads)
     obj = load_object(cfg.object)
+    robot = build_robot_model(cfg.robot)
     _WORKER["obj"] = obj
     _WORKER["ctrl"] = make_controller(cfg.controller, obj, mu=cfg.mu, model=cfg.model, lam=cfg.lam,
-                                      members=cfg.members, weight=cfg.weight, device=cfg.device)
-    _WORKER["sim"] = Simulator(obj, tracking=cfg.tracking)
+                                      members=cfg.members, weight=cfg.weight, device=cfg.device, panda=robot)
+    _WORKER["sim"] = Simulator(obj, robot=robot.config, tracking=cfg.tracking)
     _WORKER["cfg"] = cfg
 
 
@@ -153,7 +157,7 @@ def eval_summary(cfg: EvalConfig, episodes: list[EpisodeResult]) -> dict[str, ob
     summary: dict[str, object] = {
         "controller": cfg.controller, "object": cfg.object, "seed": cfg.seed, "start": cfg.start,
         "mu_nominal": cfg.mu, "time_limit_s": cfg.time_limit, "model": cfg.model, "lam": cfg.lam,
-        "members": cfg.members, "weight": cfg.weight, "tracking": tracking_mode(cfg),
+        "members": cfg.members, "weight": cfg.weight, "tracking": tracking_mode(cfg), "robot": cfg.robot,
     }
     summary.update(summarize(episodes))
     summary["episodes"] = [e.to_json() for e in episodes]

@@ -102,8 +102,8 @@ def build_robot_model(config: RobotConfig | str | Path | None = None) -> RobotMo
     locked = dict(cfg.locked_joints)
     for name, value in cfg.locked_joints:
         if not full.existJointName(name):
-            if cfg.description is not None:
-                continue  # a running robot's description may come without the hand
+            if cfg.description is not None or cfg.hand is not None:
+                continue  # a description without the hand, or with the hand the profile adds (no fingers)
             raise ConfigError(f"joint '{name}' not in {src}", path=cfg.source, field="robot.locked_joints")
         jid = full.getJointId(name)
         lock_ids.append(jid)
