@@ -261,7 +261,7 @@ def test_kill_9_loses_at_most_the_flush_period(recorder: Graph, tmp_path: Path) 
 def test_episode_monitor_outcomes() -> None:
     import numpy as np
 
-    from cvmpc_ros.nodes.demonstrator_node import HALTED, REACHED, REJECTED, SLIP, TIMEOUT, EpisodeMonitor
+    from cvmpc_ros.demos.monitor import HALTED, REACHED, REJECTED, SLIP, TIMEOUT, EpisodeMonitor
 
     q = np.array([1.0, 0.0, 0.0, 0.0])
     goal = np.array([0.5, 0.0, 0.4])

@@ -21,24 +21,10 @@ Events are std_msgs/Header on ``/recorder/events`` (``stamp``: when, ``frame_id`
 topic so other tools see them. The recorder does not subscribe ``/recorder/events`` itself: the
 bag's events are this recorder's.
 
-Directory layout: one file per episode, nothing else::
-
-    <output_dir>/<prefix>_<YYYYmmdd-HHMMSS>_<NNNN>.mcap
-
-with the local wall-clock time of the episode start and NNNN the episode counter of this
-recorder run (0000, 0001, ...; skipped forward if such a file exists: bags are never
-overwritten). A relative ``output_dir`` is relative to the recorder's working directory. Each
-bag's ``cvmpc_episode`` metadata record holds the non-empty ``metadata.*`` parameters read when
-the episode starts (``object``, ``seed``, ``start``, ``goal``, ``source``, ``controller``; a
-sequencing node such as ``demonstrator`` sets them through the parameter services before each
-episode), ``source`` defaulting to 'recorder'.
-
-Crash safety: the bag is written by :class:`cvmpc_ros.bags.writer.BagWriter`, whose chunks are
-closed and fsync'ed every ``flush_period`` of wall time; a steady-clock timer also flushes
-whatever was written since its last tick, so a killed recorder (``kill -9``, power loss) loses
-at most about ``flush_period`` seconds of messages even when the topics go quiet. A bag cut off
-that way is read with ``read_bag(path, salvage=True)`` or rewritten into a complete new bag with
-``cvmpc bag recover``.
+Bag names, metadata and crash safety (chunks fsync'ed every ``flush_period``; ``cvmpc bag
+recover``) are those of :mod:`cvmpc_ros.bags.recording`, which holds the logic of this node;
+this module declares the parameters, subscribes and serves. ``source:=operator`` (demonstrations
+on the real robot) leaves the simulator's ``/sim/*`` out of the recorded topics.
 
 QoS: keep-last depth 100, reliable by default (parameter ``reliability``): a reliable subscriber
 gets every message of a reliable publisher (sim_bridge's, the controller's) but is not matched by
@@ -51,16 +37,21 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 from cvmpc_ros.bags.format import EVENT_SLIP, EVENT_START, EVENT_STOP, EVENT_TOPIC, TOPICS
+from cvmpc_ros.bags.recording import (
+    METADATA_FIELDS,
+    EpisodeRecorder,
+    RecorderConfig,
+    default_topics,
+    episode_metadata,
+    recorded_topics,
+    stamp_text,
+)
 from cvmpc_ros.nodes.runtime import spin_node
-
-#: The episode metadata fields the recorder takes from its ``metadata.<field>`` parameters.
-METADATA_FIELDS = ("object", "seed", "start", "goal", "source", "controller")
 
 HELP = f"""\
 Records one ROS 2 MCAP bag per episode (node name 'recorder').
@@ -69,6 +60,7 @@ Bags: <output_dir>/<prefix>_<YYYYmmdd-HHMMSS>_<NNNN>.mcap (NNNN: episode counter
 Subscribes (raw CDR, QoS depth 100 of the 'reliability' parameter; log time = receive time on the node clock):
   every topic of the 'topics' parameter, by default all of an episode bag's:
 {chr(10).join(f"    {t:<20} {m}" for t, m in TOPICS.items() if t != EVENT_TOPIC)}
+  with source:=operator (a real robot) the /sim/* topics are left out whatever 'topics' says
 Publishes:
   {EVENT_TOPIC:<20} std_msgs/Header  events (frame_id: {EVENT_START}, {EVENT_STOP}, {EVENT_SLIP}),
                                           also written into the bag
@@ -76,10 +68,12 @@ Services (std_srvs/Trigger):
   ~/start_episode      open a new bag (closing an open one); response message: the bag path
   ~/stop_episode       close the bag; response message: the bag path and message count
   ~/mark_slip          label a slip now (node clock) in the open episode; error if none is open
+                       (the operator's label: 'cvmpc label --source operator' reads these events)
 Parameters (--ros-args -p NAME:=VALUE, or --params-file config/recorder.yaml):
   output_dir           directory of the bags (default 'bags', relative to the working directory)
   topics               string array of topic names (types from the episode-bag format) or
                        'NAME:pkg/msg/Type' entries (default: all of the format's topics)
+  source               'sim' (default) or 'operator': demonstrations on the real robot, no /sim/*
   prefix               file name prefix (default 'episode')
   flush_period         [s] wall time between chunk flushes: the most a crash loses (default 0.5)
   reliability          'reliable' (default: every message of reliable publishers) or 'best_effort'
@@ -112,40 +106,6 @@ def message_class(type_name: str) -> Any:
         raise InputError(f"unknown message type '{type_name}' ({exc})") from exc
 
 
-def normalize_type(type_name: str) -> str:
-    """'pkg/Name' -> 'pkg/msg/Name' (bags store the three-part form)."""
-    parts = type_name.strip().split("/")
-    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 else type_name.strip()
-
-
-def parse_topics(entries: Sequence[str]) -> list[tuple[str, str]]:
-    """(topic, type) of each ``topics`` entry: a name of the episode-bag format, or 'NAME:TYPE'.
-
-    Raises:
-        InputError: an unknown topic without a type, or a topic listed twice.
-    """
-    from cvmpc_ros.errors import InputError
-
-    out: list[tuple[str, str]] = []
-    for e in entries:
-        e = str(e).strip()
-        if not e:
-            continue
-        if ":" in e:
-            topic, typ = (s.strip() for s in e.split(":", 1))
-            typ = normalize_type(typ)
-        elif e in TOPICS or "/" + e in TOPICS:
-            topic = e
-            typ = TOPICS.get(e) or TOPICS["/" + e]
-        else:
-            raise InputError(f"topic '{e}' is not an episode-bag topic ({', '.join(TOPICS)}); "
-                             "give its type as 'NAME:pkg/msg/Type'")
-        if any(t == topic for t, _ in out):
-            raise InputError(f"topic '{topic}' is listed twice")
-        out.append((topic, typ))
-    return out
-
-
 RELIABILITY = ("reliable", "best_effort")
 
 
@@ -164,19 +124,6 @@ def recording_qos(reliability: str) -> Any:
                           field="reliability")
     policy = ReliabilityPolicy.RELIABLE if reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT
     return QoSProfile(depth=100, reliability=policy)
-
-
-def bag_path(output_dir: Path, prefix: str, counter: int, wall_time: float | None = None) -> Path:
-    """``<output_dir>/<prefix>_<YYYYmmdd-HHMMSS>_<NNNN>.mcap`` (local time)."""
-    stamp = time.strftime("%Y%m%d-%H%M%S", time.localtime(time.time() if wall_time is None else wall_time))
-    return output_dir / f"{prefix}_{stamp}_{counter:04d}.mcap"
-
-
-def _text(value: Any) -> str:
-    """A parameter value as a metadata string (arrays: comma-separated)."""
-    if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
-        return ",".join(str(v) for v in value)
-    return str(value)
 
 
 class _Sink:
@@ -198,127 +145,84 @@ def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
 
 
 def _run_node(ros_argv: list[str]) -> int:
-    from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+    from rcl_interfaces.msg import ParameterDescriptor
     from rclpy.clock import Clock, ClockType
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from rclpy.serialization import serialize_message
     from std_msgs.msg import Header
     from std_srvs.srv import Trigger
 
-    from cvmpc_ros.bags.writer import BagWriter
     from cvmpc_ros.errors import CvmpcError
 
     event_qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-    event_type = TOPICS[EVENT_TOPIC]
 
     class Recorder(Node):
         def __init__(self) -> None:
             super().__init__("recorder")
-            self.output_dir = Path(str(self.declare_parameter(
-                "output_dir", "bags", ParameterDescriptor(description="directory of the bags")).value))
-            entries = list(self.declare_parameter(
-                "topics", [t for t in TOPICS if t != EVENT_TOPIC],
-                ParameterDescriptor(description="topics to record ('NAME' or 'NAME:pkg/msg/Type')")).value)
-            self.prefix = str(self.declare_parameter(
-                "prefix", "episode", ParameterDescriptor(description="bag file name prefix")).value)
-            d = ParameterDescriptor(description="[s] wall time between chunk flushes")
-            d.floating_point_range = [FloatingPointRange(from_value=0.01, to_value=3600.0)]
-            self.flush_period = float(self.declare_parameter("flush_period", 0.5, d).value)
-            qos = recording_qos(str(self.declare_parameter(
-                "reliability", "reliable",
-                ParameterDescriptor(description="subscription reliability: reliable | best_effort")).value))
-            auto_start = bool(self.declare_parameter(
-                "auto_start", False, ParameterDescriptor(description="open an episode at startup")).value)
-            for f in METADATA_FIELDS:
-                self.declare_parameter(f"metadata.{f}", "", ParameterDescriptor(  # any type: seed:=7 is an int
-                    description=f"episode metadata '{f}' (stored as a string)", dynamic_typing=True))
 
-            self.writer: BagWriter | None = None
-            self.counter = 0
-            self.n_dropped = 0
-            self._flushed_count = 0
+            def p(name: str, default: Any, text: str, **kw: Any) -> Any:
+                return self.declare_parameter(name, default, ParameterDescriptor(description=text, **kw)).value
+
+            cfg = RecorderConfig(
+                output_dir=Path(str(p("output_dir", "bags", "directory of the bags"))),
+                prefix=str(p("prefix", "episode", "bag file name prefix")),
+                flush_period=float(p("flush_period", 0.5, "[s] wall time between chunk flushes (0.01..3600)")))
+            entries = list(p("topics", default_topics(), "topics to record ('NAME' or 'NAME:pkg/msg/Type')"))
+            source = str(p("source", "sim", "sim | operator (operator: /sim/* are not recorded)"))
+            qos = recording_qos(str(p("reliability", "reliable", "subscription reliability: reliable | best_effort")))
+            auto_start = bool(p("auto_start", False, "open an episode at startup"))
+            for f in METADATA_FIELDS:  # any type: seed:=7 is an int
+                p(f"metadata.{f}", "", f"episode metadata '{f}' (stored as a string)", dynamic_typing=True)
+
+            self.rec = EpisodeRecorder(cfg, lambda: int(self.get_clock().now().nanoseconds))
             self.pub_events = self.create_publisher(Header, EVENT_TOPIC, event_qos)
+            wanted, dropped = recorded_topics(entries, source)
+            if dropped:
+                self.get_logger().info(f"source operator: not recording {', '.join(dropped)} (simulator only)")
             self.topics: list[tuple[str, str]] = []
-            for topic, typ in parse_topics(entries):
-                if topic in (EVENT_TOPIC, EVENT_TOPIC.lstrip("/")):
-                    continue  # the recorder's own events go into the bag directly
-                sink = _Sink(self.on_message, typ)
+            for topic, typ in wanted:
+                sink = _Sink(self.rec.write, typ)
                 sub = self.create_subscription(message_class(typ), topic, sink, qos, raw=True)
                 sink.topic = sub.topic_name  # the resolved name (namespaces, remapping) names the channel
                 self.topics.append((sink.topic, typ))
             self.create_service(Trigger, "~/start_episode", self.on_start)
             self.create_service(Trigger, "~/stop_episode", self.on_stop)
             self.create_service(Trigger, "~/mark_slip", self.on_mark_slip)
-            self.create_timer(self.flush_period, self.on_flush_timer,
-                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_timer(cfg.flush_period, self.rec.tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.get_logger().info(
-                f"recording {len(self.topics)} topics into {self.output_dir.resolve()}/"
-                f"{self.prefix}_*.mcap, flush every {self.flush_period:g} s")
+                f"recording {len(self.topics)} topics into {cfg.output_dir.resolve()}/"
+                f"{cfg.prefix}_*.mcap, flush every {cfg.flush_period:g} s")
             if auto_start:
                 self.start_episode()
 
-        # ------------------------------------------------------------ bag
-        def on_message(self, topic: str, typ: str, data: bytes) -> None:
-            if self.writer is None:
-                self.n_dropped += 1
-                return
-            self.writer.write(topic, typ, bytes(data), self.get_clock().now().nanoseconds)
-
-        def write_event(self, kind: str) -> tuple[int, str]:
-            """Write and publish an event stamped now; returns (stamp ns, 'sec.nanosec')."""
-            assert self.writer is not None
-            now = self.get_clock().now()
-            msg = Header(stamp=now.to_msg(), frame_id=kind)
-            self.writer.write(EVENT_TOPIC, event_type, serialize_message(msg), now.nanoseconds)
+        def publish_event(self, ns: int, kind: str) -> None:
             if self.context.ok():  # at Ctrl-C the bag is closed after the context is down
+                msg = Header(frame_id=kind)
+                msg.stamp.sec, msg.stamp.nanosec = divmod(ns, 1_000_000_000)
                 self.pub_events.publish(msg)
-            return now.nanoseconds, f"{msg.stamp.sec}.{msg.stamp.nanosec:09d}"
-
-        def metadata(self) -> dict[str, str]:
-            values = {f: self.get_parameter(f"metadata.{f}").value for f in METADATA_FIELDS}
-            meta = {k: _text(v) for k, v in values.items() if v is not None and _text(v)}
-            meta.setdefault("source", "recorder")
-            return meta
 
         def start_episode(self) -> Path:
-            if self.writer is not None:
-                self.get_logger().warning(f"start_episode: closing the open episode {self.writer.path} first")
+            if self.rec.open:
+                self.get_logger().warning(f"start_episode: closing the open episode {self.rec.writer.path} first")
                 self.stop_episode()
-            path = bag_path(self.output_dir, self.prefix, self.counter)
-            while path.exists():
-                self.counter += 1
-                path = bag_path(self.output_dir, self.prefix, self.counter)
-            self.writer = BagWriter(path, flush_period=self.flush_period, episode=self.metadata())
-            self._flushed_count = 0
-            self.counter += 1
-            self.write_event(EVENT_START)
-            self.writer.flush()  # the header, metadata and start event are on disk at once
-            self._flushed_count = self.writer.count
+            meta = episode_metadata({f: self.get_parameter(f"metadata.{f}").value for f in METADATA_FIELDS})
+            path = self.rec.start(meta)
+            self.publish_event(self.rec.last_event_ns, EVENT_START)
             self.get_logger().info(f"episode started: {path}")
             return path
 
         def stop_episode(self) -> tuple[Path, int]:
-            assert self.writer is not None
-            self.write_event(EVENT_STOP)
-            w, self.writer = self.writer, None
-            w.close()
-            self.get_logger().info(f"episode stopped: {w.path} ({w.count} messages, "
-                                   f"{self.n_dropped} dropped outside episodes so far)")
-            return w.path, w.count
-
-        # ------------------------------------------------------------ callbacks
-        def on_flush_timer(self) -> None:
-            w = self.writer
-            if w is not None and w.count != self._flushed_count:
-                w.flush()
-                self._flushed_count = w.count
+            path, count = self.rec.stop()
+            self.publish_event(self.rec.last_event_ns, EVENT_STOP)
+            self.get_logger().info(f"episode stopped: {path} ({count} messages, "
+                                   f"{self.rec.n_dropped} dropped outside episodes so far)")
+            return path, count
 
         def on_start(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
             try:
                 path = self.start_episode()
             except (CvmpcError, OSError) as exc:
-                self.writer = None
+                self.rec.writer = None
                 response.success, response.message = False, f"cannot start an episode: {exc}"
                 self.get_logger().error(response.message)
                 return response
@@ -326,7 +230,7 @@ def _run_node(ros_argv: list[str]) -> int:
             return response
 
         def on_stop(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-            if self.writer is None:
+            if not self.rec.open:
                 response.success, response.message = False, "no episode is open"
                 return response
             try:
@@ -339,17 +243,18 @@ def _run_node(ros_argv: list[str]) -> int:
             return response
 
         def on_mark_slip(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-            if self.writer is None:
+            if self.rec.writer is None:
                 response.success, response.message = False, "no episode is open: start_episode first"
                 return response
-            ns, text = self.write_event(EVENT_SLIP)
+            ns = self.rec.mark_slip()
+            self.publish_event(ns, EVENT_SLIP)
             response.success = True
-            response.message = f"slip marked at {text} s ({ns} ns) in {self.writer.path}"
+            response.message = f"slip marked at {stamp_text(ns)} s ({ns} ns) in {self.rec.writer.path}"
             self.get_logger().info(response.message)
             return response
 
         def shutdown(self) -> None:
-            if self.writer is not None:
+            if self.rec.open:
                 self.stop_episode()
 
     return spin_node("recorder", Recorder, ros_argv, on_exit=lambda n: n.shutdown())
