@@ -8,9 +8,10 @@ acceleration ramps linearly to the requested ``ddq`` over one period dt (constan
 (the integration of :mod:`cvmpc_ros.control.rollout`; a joint_trajectory_controller's quintic
 between the two knots is exactly this motion). Each limit is an interval for ddq, applied in
 this order: finiteness (a non-finite request is replaced by braking and reported), the jerk
-limit between knots, the acceleration limit, the velocity limit and the velocity from which the
-arm can still stop before a position limit, and the position limits themselves. Jerk and
-acceleration always hold; where the velocity or position interval cannot be met within them, the
+limit between knots, the acceleration limit, the velocity limit (the robot profile's
+position-dependent one where it has one, the FR3's) and the velocity from which the arm can
+still stop before a position limit, and the position limits themselves. Jerk and acceleration
+always hold; where the velocity or position interval cannot be met within them, the
 command comes as close as they allow and says so in ``reason`` ("velocity" / "position": the
 controller loop halts on "position").
 """
@@ -61,6 +62,9 @@ class SafetyFilter:
         self.lo = np.asarray(q_lower, dtype=np.float64) + cfg.position_margin
         self.hi = np.asarray(q_upper, dtype=np.float64) - cfg.position_margin
         self.v_max = np.array(limits.velocity) * cfg.velocity_fraction
+        #: the position-dependent velocity limit (FR3), scaled by ``velocity_fraction``; None: constant
+        self.position_velocity = limits.position_velocity
+        self.v_datasheet = np.array(limits.velocity)
         self.a_max = np.array(limits.acceleration) * cfg.acceleration_fraction
         self.j_max = np.array(limits.jerk) * cfg.jerk_fraction
         self.ddq_prev = np.zeros_like(self.lo)
@@ -69,6 +73,17 @@ class SafetyFilter:
     def reset(self, ddq: np.ndarray | None = None) -> None:
         self.ddq_prev = np.zeros_like(self.lo) if ddq is None else np.asarray(ddq, dtype=np.float64).copy()
         self.last = None
+
+    def velocity_bounds(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) [rad/s], each (..., nq): the velocity interval the filter keeps at positions q
+        (..., nq) [rad], ``velocity_fraction`` of the datasheet's: the constant limit, or the
+        position-dependent one of the profile (FR3) where it has one. (The filter narrows it further
+        near its own position margins.)"""
+        if self.position_velocity is None:
+            hi = np.broadcast_to(self.v_max, np.shape(q)).copy()
+            return -hi, hi
+        lo, hi = self.position_velocity.bounds(q, self.v_datasheet)
+        return lo * self.cfg.velocity_fraction, hi * self.cfg.velocity_fraction
 
     def brake(self, dq: np.ndarray) -> np.ndarray:
         """(nq,) [rad/s^2] the acceleration that brings dq to zero as fast as the limits allow."""
@@ -105,6 +120,14 @@ class SafetyFilter:
         room_lo = np.maximum(q1 - self.lo, 0.0)
         v_hi = np.minimum(np.minimum(self.v_max, np.sqrt(self.a_max * room_hi)), APPROACH_GAIN * room_hi)
         v_lo = np.minimum(np.minimum(self.v_max, np.sqrt(self.a_max * room_lo)), APPROACH_GAIN * room_lo)
+        if self.position_velocity is not None:
+            # The robot's own position-dependent limit (FR3), at the next knot: the upper bound falls
+            # as q rises, so it is taken at the highest position the knot can reach within the hard
+            # interval (the lower bound's magnitude at the lowest), and holds wherever the knot lands.
+            b_lo, _ = self.velocity_bounds(q1 + dt * dt * lo / 6.0)
+            _, b_hi = self.velocity_bounds(q1 + dt * dt * hi / 6.0)
+            v_hi = np.minimum(v_hi, b_hi)
+            v_lo = np.minimum(v_lo, -b_lo)
         # the exact bound of the ramp, 2 (v - dq) / dt - a0, alone lets the knot accelerations swing
         # +-a_max from knot to knot at the bound (a 2-cycle the velocity does not see); the step
         # bound (v - dq) / dt with it damps that: the acceleration settles to zero at the bound
