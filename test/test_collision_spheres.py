@@ -134,21 +134,26 @@ def test_bounds_check_names_the_first_knot_out(panda) -> None:  # type: ignore[n
     assert _tray_z(panda, further[-1])[2] < zs[-1] - 0.005
     assert box.check(np.concatenate([path[::-1], path])) == ""  # ... and out again as far as it started
     assert "outside" in box.check(np.concatenate([path[::-1], further]))  # ... but no further
-    # the table between the lowest points of the moving spheres at the start and at the end (the
-    # column of link 1 and the shoulder do not move down: left out here), so that the downward path
-    # comes too near it
-    moving = tuple(s for s in load_spheres() if s.frame not in ("joint1", "joint2"))
-    kin = SphereKinematics(panda, moving)
-    low = (kin.centers(torch.tensor(path))[..., 2] - kin.radii).amin(-1).numpy()
-    assert low[-1] < low[0] - 0.02
+    # the table between the lowest points of the moving spheres at the start and at the end, so that
+    # the downward path comes too near it; the column of link 1 and the shoulder, which do not move
+    # down (the link-1 spheres and the one at the shoulder joint), are below that table from the start:
+    # allowed, as they go no deeper
+    kin = SphereKinematics(panda, load_spheres())
+    bottoms = (kin.centers(torch.tensor(path))[..., 2] - kin.radii).numpy()  # (n, S)
+    moving = np.array([not (s.frame == "joint1" or (s.frame == "joint2" and not any(s.center)))
+                       for s in load_spheres()])
+    low = bottoms[:, moving].min(-1)
+    assert low[-1] < low[0] - 0.02 and bottoms[0, ~moving].max() < (low[0] + low[-1]) / 2.0
+    np.testing.assert_allclose(bottoms[:, ~moving], bottoms[:1, ~moving].repeat(len(path), 0), atol=1e-12)
     floor = float(low[0] + low[-1]) / 2.0
     table = MotionBounds(MotionBoundsConfig(table_height=floor - 0.02, table_clearance=0.02, box_margin=0.5),
-                         panda, moving, ws)
+                         panda, load_spheres(), ws)
     why = table.check(path)
     j = int(np.argmax(low < floor))
     assert why.startswith(f"knot {j}:") and "too near the table" in why and "clearance 20 mm" in why, why
-    assert f"{(floor - low[j]) * 1e3:.0f} mm" in why
-    assert table.check(path[:1]) == ""
+    assert table.check(path[:j]) == ""
+    box_j, depth_j = table.excursions(path[j:j + 1])
+    assert box_j[0] == 0.0 and f"{depth_j[0, moving].max() * 1e3:.0f} mm" in why
 
 
 def test_bounds_cost_is_zero_inside_and_grows_outside(panda) -> None:  # type: ignore[no-untyped-def]

@@ -10,11 +10,13 @@ knot and plan, and the braking tail — not only the goal. At each knot
   least ``table_clearance`` above the table plane ``z = table_height`` (world frame).
 
 A trajectory that starts outside (a start pose outside the box, e.g. the 'left' start, or an arm
-found nearer the table than the clearance) may not go further out than its first knot: it may
-move back in, never further out. :class:`BoundsCost` prices the same two bounds on the MPC's
-rollouts from their tray states alone (the tray origin and the tray's own spheres), so that the
-optimizer keeps away from them; the links are left to the check (their spheres over the
-N x H rollout states would cost about as much as the tray kinematics itself).
+found nearer the table than the clearance — the column of link 1 stands on it) may not go further
+out than its first knot, sphere by sphere: it may move back in, never further out.
+
+:class:`BoundsCost` prices the same two bounds on the MPC's rollouts from their tray states alone
+(the tray origin and the tray's own spheres), so that the optimizer keeps away from them; the
+links are left to the check (their spheres over the N x H rollout states cost about 5 ms a step on
+this CPU, as much as the tray kinematics itself).
 """
 
 from __future__ import annotations
@@ -68,16 +70,14 @@ class MotionBounds:
         self.floor = cfg.table_height + cfg.table_clearance  #: [m] the lowest a sphere may reach
         self._radii = self.kin.radii.numpy()[: self.n_spheres]
 
-    def excursions(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """For knots q (n, nq): (n,) [m] how far the tray origin is outside the grown box, (n,) [m] how
-        far the lowest sphere reaches below the floor (table + clearance), each 0 when inside, and (n,)
-        the index of that lowest sphere."""
+    def excursions(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For knots q (n, nq): (n,) [m] how far the tray origin is outside the grown box and (n, S)
+        [m] how far each sphere reaches below the floor (table + clearance), 0 where inside."""
         c = self.kin.centers(torch.from_numpy(np.array(q, dtype=np.float64))).numpy()  # (n, S + 1, 3)
         tray = c[:, -1]
         box = np.max(np.maximum(np.maximum(self.lo - tray, tray - self.hi), 0.0), axis=1)
-        depth = self.floor - (c[:, : self.n_spheres, 2] - self._radii)  # (n, S)
-        low = np.argmax(depth, axis=1)
-        return box, np.maximum(depth[np.arange(len(q)), low], 0.0), low
+        depth = np.maximum(self.floor - (c[:, : self.n_spheres, 2] - self._radii), 0.0)  # (n, S)
+        return box, depth
 
     def check(self, q: np.ndarray, times: np.ndarray | None = None) -> str:
         """'' when the knots q (n, nq) keep the bounds (none further out than the first), else why not:
@@ -85,9 +85,10 @@ class MotionBounds:
         q = np.asarray(q, dtype=np.float64)
         if len(q) == 0:
             return ""
-        box, depth, low = self.excursions(q)
+        box, depth = self.excursions(q)
         bad_box = box > box[0] + TOLERANCE
-        bad_table = depth > depth[0] + TOLERANCE
+        worse = depth - depth[0]  # (n, S) deeper than at the first knot
+        bad_table = np.any(worse > TOLERANCE, axis=1)
         if not (np.any(bad_box) or np.any(bad_table)):
             return ""
         j = int(np.argmax(bad_box | bad_table))
@@ -96,7 +97,8 @@ class MotionBounds:
             return (f"{at}: the tray would be {box[j] * 1e3:.0f} mm outside the workspace box "
                     f"{list(self.workspace.lower)} .. {list(self.workspace.upper)} m (margin "
                     f"{self.cfg.box_margin * 1e3:.0f} mm)")
-        return (f"{at}: sphere {self.kin.labels[int(low[j])]} would come {depth[j] * 1e3:.0f} mm too near the "
+        s = int(np.argmax(worse[j]))
+        return (f"{at}: sphere {self.kin.labels[s]} would come {depth[j, s] * 1e3:.0f} mm too near the "
                 f"table (z {self.cfg.table_height:g} m, clearance {self.cfg.table_clearance * 1e3:.0f} mm)")
 
 
