@@ -18,7 +18,7 @@ from cvmpc_ros.errors import CvmpcError
 
 #: Subcommand modules, in the order ``--help`` lists them.
 SUBCOMMANDS = (
-    "demo", "sim", "scene", "eval", "collect", "label", "train", "value_plot",
+    "demo", "sim", "scene", "eval", "collect", "label", "mark_slip", "train", "value_plot",
     "bag", "bench", "bench_realtime", "sweep", "study",
 )
 
