@@ -300,12 +300,12 @@ def _value_text(v: Any) -> str:
         t = Path(v).stem
     else:
         t = str(v)
-    return re.sub(r"[^A-Za-z0-9.+-]+", "-", t).strip("-") or "_"
+    return re.sub(r"[^A-Za-z0-9._+-]+", "-", t).strip("-") or "-"
 
 
 def cell_name(values: Mapping[str, Any]) -> str:
     """The file stem of a cell: ``key=value`` joined by ``_`` in the grid's order (``all`` for an
-    empty grid); a path value by its stem, characters other than letters, digits, ``.+-`` as ``-``."""
+    empty grid); a path value by its stem, characters other than letters, digits, ``._+-`` as ``-``."""
     if not values:
         return "all"
     return "_".join(f"{k}={_value_text(v)}" for k, v in values.items())
@@ -452,10 +452,12 @@ def ensure_dataset(out: Path, plan: ModelPlan, workers: int, log: Callable[[str]
     ds = d / "dataset.npz"
     if ds.is_file():
         return ds
-    tmp = _fresh(d)
+    if d.exists():  # an interrupted collection: begin again
+        shutil.rmtree(d)
+    d.mkdir(parents=True)
     bag_dirs = []
     for i, c in enumerate(plan.data_settings["collect"]):
-        bags = tmp / f"bags_{i}"
+        bags = d / f"bags_{i}"
         cfg = CollectConfig(output_dir=bags, workers=workers, **c)
         log(f"collect [{plan.data_key}] {i + 1}/{len(plan.data_settings['collect'])}: {cfg.episodes} episodes, "
             f"{cfg.object}, start {cfg.start}, seed {cfg.seed}, demonstrator {cfg.controller} mu {cfg.mu}")
@@ -470,14 +472,15 @@ def ensure_dataset(out: Path, plan: ModelPlan, workers: int, log: Callable[[str]
         run_collect(cfg, progress)
         bag_dirs.append(str(bags))
     label = plan.data_settings["label"]
-    argv = ["label", *bag_dirs, "-o", str(tmp / "dataset.npz")]
+    partial = d / "dataset.partial.npz"
+    argv = ["label", *bag_dirs, "-o", str(partial), "--force"]
     if "source" in label:
         argv += ["--source", str(label["source"])]
     if "c_friction" in label:
         argv += ["--c-friction", repr(float(label["c_friction"]))]
     _cli(argv)
-    (tmp / "settings.json").write_text(json.dumps(plan.data_settings, indent=1))
-    os.replace(tmp, d)
+    (d / "settings.json").write_text(json.dumps(plan.data_settings, indent=1))
+    os.replace(partial, ds)  # the dataset's presence marks the collection complete
     return ds
 
 
