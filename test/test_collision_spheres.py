@@ -128,7 +128,7 @@ def test_bounds_check_names_the_first_knot_out(panda) -> None:  # type: ignore[n
     why = box.check(path, times=np.arange(11) * 0.02)
     j = int(np.argmax(zs < floor - 0.01))
     assert why.startswith(f"knot {j} (+{j * 0.02:.2f} s)") and "outside the workspace box" in why, why
-    assert f"{(floor - 0.01 - zs[j]) * 1e3:.0f} mm" in why
+    assert f"{(floor - 0.01 - zs[j]) * 1e3:.1f} mm" in why
     assert box.check(path[::-1]) == ""  # starting outside and moving back in is allowed
     further = q0 + np.linspace(0.0, 1.3, 14)[:, None] * (q1 - q0)
     assert _tray_z(panda, further[-1])[2] < zs[-1] - 0.005
@@ -153,7 +153,7 @@ def test_bounds_check_names_the_first_knot_out(panda) -> None:  # type: ignore[n
     assert why.startswith(f"knot {j}:") and "too near the table" in why and "clearance 20 mm" in why, why
     assert table.check(path[:j]) == ""
     box_j, depth_j = table.excursions(path[j:j + 1])
-    assert box_j[0] == 0.0 and f"{depth_j[0, moving].max() * 1e3:.0f} mm" in why
+    assert box_j[0] == 0.0 and f"{depth_j[0, moving].max() * 1e3:.1f} mm" in why
 
 
 def test_bounds_cost_is_zero_inside_and_grows_outside(panda) -> None:  # type: ignore[no-untyped-def]

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from cvmpc_ros.control.joint_trajectory import JointTrajectory
+from cvmpc_ros.control.motion_bounds import MotionBounds
 from cvmpc_ros.control.rolling import RollingPlanner
 
 #: Status codes of the diagnostics.
@@ -29,6 +30,8 @@ HALTED_STALE = "halted-stale-state"
 HALTED_LIMIT = "halted-limit"
 REJECTED_GOAL = "rejected-goal"
 STATUSES = (IDLE, MOVING, REACHED, HALTED_STALE, HALTED_LIMIT, REJECTED_GOAL)
+#: the reason's tail while a halt has disabled the controller (``halt_disables``)
+DISABLED_BY_HALT = "disabled (halt_disables): call ~/enable with true, then send a new goal"
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,11 @@ class LoopConfig:
     world_frame: str = "world"
     goal_tolerance: float = 0.02  #: [m] reached: commanded tray within this of the goal
     rest_tolerance: float = 0.02  #: [-] reached: ||[v; w]|| of the commanded tray below this
+    #: enabled from the start (the simulation); False: disabled until ``set_enabled(True)`` (the real arm)
+    start_enabled: bool = True
+    #: a halt (stale or invalid state, a limit) also disables: motion resumes only after
+    #: ``set_enabled(True)`` and then a new goal (the real arm); False: a new goal alone resumes
+    halt_disables: bool = False
 
 
 @dataclass
@@ -84,6 +92,8 @@ class _Stats:
     skipped: int = 0  #: real time: ticks that found their period already sent (the robot clock lagged)
     late_ticks: int = 0  #: real time: ticks a period late, that sent the message they had missed
     clock_jumps: int = 0  #: joint-state stamps that jumped (a restarted robot): a new grid
+    limit_halts: int = 0  #: entries into halted-limit
+    bounds_halts: int = 0  #: of them, steps whose message would have left the motion bounds
 
 
 class ControlLoop:
@@ -92,22 +102,27 @@ class ControlLoop:
     Args:
         controller: a :class:`~cvmpc_ros.control.controller.WaiterController`.
         planner: the rolling-trajectory planner over that controller.
-        cfg: timeouts, mode and tolerances.
+        cfg: timeouts, mode, tolerances, the start and halt policies.
+        bounds: where every sent knot must stay (None: no check); a step whose message would leave
+            them is not sent: the loop halts with ``halted-limit`` and brakes after the committed knots.
     """
 
-    def __init__(self, controller: Any, planner: RollingPlanner, cfg: LoopConfig):
+    def __init__(self, controller: Any, planner: RollingPlanner, cfg: LoopConfig, bounds: MotionBounds | None = None):
         self.ctl = controller
         self.planner = planner
         self.cfg = cfg
-        self.enabled = True
+        self.bounds = bounds
+        self.enabled = cfg.start_enabled
         self.latest: _State | None = None
         self.bad_state: tuple[str, float] | None = None  #: (reason, steady time) of a newer invalid state
         self.goal: np.ndarray | None = None  #: the active goal
         self.new_goal: np.ndarray | None = None  #: accepted, not yet active
         self.motion = IDLE  #: idle / moving / reached / halted-*
-        self.reason = "waiting for /joint_states"
+        self.reason = "waiting for /joint_states" if cfg.start_enabled else \
+            "disabled at start (start_enabled false): call ~/enable with true, then send a goal"
         self.last_rejection = ""
         self.rejected_flag = False  #: show rejected-goal until the next status change
+        self.halt_cause = ""  #: why the last halt began
         self.awaiting_since: float | None = None  #: sync: steady time of the unanswered command
         self.last_answered: float | None = None  #: sync: stamp of the last answered state
         self.dist: float = math.nan
@@ -125,6 +140,21 @@ class ControlLoop:
         if motion != self.motion:
             self.rejected_flag = False
         self.motion, self.reason = motion, reason
+
+    def _halt(self, motion: str, why: str) -> None:
+        """Enter a halt: no goal (active or pending); with ``halt_disables`` also disabled."""
+        if motion == HALTED_LIMIT and self.motion != HALTED_LIMIT:
+            self.stats.limit_halts += 1
+        self.goal = self.new_goal = None
+        if self.cfg.halt_disables:
+            self.enabled = False
+        self.halt_cause = why
+        self._set_motion(motion, self._halt_text(why))
+
+    def _halt_text(self, why: str) -> str:
+        if self.cfg.halt_disables and not self.enabled:
+            return f"{why}; {DISABLED_BY_HALT}"
+        return why
 
     @property
     def halted(self) -> bool:
@@ -190,6 +220,8 @@ class ControlLoop:
             return "disabled: braking to rest, goals are rejected"
         if self.motion == IDLE:
             self.reason = "enabled: waiting for a goal"
+        elif self.halted:
+            self.reason = f"enabled again after the halt ({self.halt_cause}): waiting for a new goal"
         return "enabled: waiting for a goal"
 
     # ------------------------------------------------------------ staleness
@@ -228,12 +260,15 @@ class ControlLoop:
         if why and self.latest is not None:
             if self.motion != HALTED_STALE:
                 self.stats.stale_halts += 1
-                self.new_goal = None  # accepted before the halt, never active: it must not resume motion
-            self._set_motion(HALTED_STALE, why)
-            self.goal = None
+                # a goal accepted before the halt, never active, must not resume motion: dropped
+                self._halt(HALTED_STALE, why)
+            else:
+                self.goal = None
+                self._set_motion(HALTED_STALE, self._halt_text(why))
         elif not why and self.motion == HALTED_STALE:
             if self.new_goal is None:
-                self.reason = "joint states fresh again: waiting for a new goal"
+                self.reason = ("joint states fresh again: waiting for a new goal" if self.enabled else
+                               f"joint states fresh again; {DISABLED_BY_HALT}")
         return why
 
     def active(self) -> bool:
@@ -275,7 +310,8 @@ class ControlLoop:
             self._set_motion(MOVING, "driving to the goal")
         step = bool(not stale and self.goal is not None and self.enabled and not self.halted)
         if not step and self.motion == IDLE:
-            self.reason = "waiting for a goal" if self.enabled else "disabled through ~/enable"
+            self.reason = "waiting for a goal" if self.enabled else \
+                "disabled: call ~/enable with true, then send a goal"
         reanchored = False
         if not stale:
             dev = self.tracking_error(s)
@@ -289,8 +325,7 @@ class ControlLoop:
         try:
             plan = pl.plan(k, step=step)
         except (CvmpcError, RuntimeError, ValueError) as exc:
-            self.goal = None
-            self._set_motion(HALTED_LIMIT, f"controller step failed: {exc}")
+            self._halt(HALTED_LIMIT, f"controller step failed: {exc}")
             plan = pl.plan(k, step=False)
             step = False
         step_ms = 0.0
@@ -299,10 +334,11 @@ class ControlLoop:
             step_ms = float(plan.step.step_ms)
             self.stats.step_ms.append(step_ms)
             if cmd.rejected or "position" in cmd.reason:
-                self.goal = None
-                self._set_motion(HALTED_LIMIT, f"safety filter: {cmd.reason}")
+                self._halt(HALTED_LIMIT, f"safety filter: {cmd.reason}")
                 plan = pl.plan(k, step=False)  # replaces this period's message: brake after the committed knots
                 step = False
+        if self.bounds is not None:
+            plan, step = self._check_bounds(plan, k, step)
         traj = plan.trajectory
         for x in (traj.positions, traj.velocities, traj.accelerations):
             if not np.all(np.isfinite(x)):  # never: the safety filter and the tail are finite
@@ -324,6 +360,28 @@ class ControlLoop:
             elif self.motion == REACHED:
                 self._set_motion(MOVING, "driving to the goal")
         return tk
+
+    def _check_bounds(self, plan: Any, k: int, step: bool) -> tuple[Any, bool]:
+        """The message of period k within the motion bounds: a step's message that would leave them
+        is replaced by braking after the committed knots (halted-limit, the first offending knot in
+        the reason). A braking message is sent whatever it does (stopping is all there is left);
+        where it leaves the bounds the reason says so."""
+        assert self.bounds is not None
+        traj = plan.trajectory
+        why = self.bounds.check(traj.positions, traj.times)
+        if not why:
+            return plan, step
+        if step:
+            self.stats.bounds_halts += 1
+            self._halt(HALTED_LIMIT, f"motion bounds: {why}")
+            plan = self.planner.plan(k, step=False)
+            step = False
+            also = self.bounds.check(plan.trajectory.positions, plan.trajectory.times)
+            if also:
+                self.reason += f" (the stop too: {also})"
+        elif not self.halted:
+            self._halt(HALTED_LIMIT, f"motion bounds, braking: {why}")
+        return plan, step
 
     def _tick(self, traj: JointTrajectory, k: int, t_knot: float, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray,
               stepped: bool, step_ms: float, reanchored: bool) -> Tick:
@@ -389,6 +447,8 @@ class ControlLoop:
             "commands_published": self.stats.commands,
             "goals_rejected": self.stats.goals_rejected,
             "stale_halts": self.stats.stale_halts,
+            "limit_halts": self.stats.limit_halts,
+            "bounds_halts": self.stats.bounds_halts,
             "invalid_joint_states": self.stats.bad_states,
             "tracking_error_rad_max": max(self.stats.tracking_dev, default=0.0),
             "reanchors": self.stats.reanchors,

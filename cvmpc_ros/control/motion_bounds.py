@@ -94,11 +94,11 @@ class MotionBounds:
         j = int(np.argmax(bad_box | bad_table))
         at = f"knot {j}" + (f" (+{float(times[j]):.2f} s)" if times is not None else "")
         if bad_box[j]:
-            return (f"{at}: the tray would be {box[j] * 1e3:.0f} mm outside the workspace box "
+            return (f"{at}: the tray would be {box[j] * 1e3:.1f} mm outside the workspace box "
                     f"{list(self.workspace.lower)} .. {list(self.workspace.upper)} m (margin "
                     f"{self.cfg.box_margin * 1e3:.0f} mm)")
         s = int(np.argmax(worse[j]))
-        return (f"{at}: sphere {self.kin.labels[s]} would come {depth[j, s] * 1e3:.0f} mm too near the "
+        return (f"{at}: sphere {self.kin.labels[s]} would come {depth[j, s] * 1e3:.1f} mm too near the "
                 f"table (z {self.cfg.table_height:g} m, clearance {self.cfg.table_clearance * 1e3:.0f} mm)")
 
 
