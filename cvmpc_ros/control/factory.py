@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import torch
 
 from cvmpc_ros.control.controller import WaiterController
 from cvmpc_ros.control.costs.base import CostTerm
+from cvmpc_ros.control.limits import scale_limits
 from cvmpc_ros.control.spec import ControllerSpec, load_controller_spec
 from cvmpc_ros.control.workspace import Workspace, load_workspace
 from cvmpc_ros.devices import check_device
@@ -51,11 +53,14 @@ def make_controller(name: str | Path, obj: str | Path | ObjectSpec | None, *, mu
                     model: str | None = None, lam: float | None = None, members: int | None = None,
                     weight: float | None = None, panda: RobotModel | None = None, workspace: Workspace | None = None,
                     device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32,
-                    robot: str | Path | RobotConfig | None = None) -> WaiterController:
+                    robot: str | Path | RobotConfig | None = None, limit_fraction: float = 1.0,
+                    extra_costs: Sequence[CostTerm] = ()) -> WaiterController:
     """The controller ``name`` believing ``obj``'s properties (``mu`` overrides its nominal mu);
     ``model``/``lam``/``members``/``weight`` override a CV-MPC controller's model path, lambda, K and
     value-term weight. The robot: ``panda`` (a built model), else the profile ``robot`` (a name of
-    ``config/robots/``, a YAML path or a RobotConfig; None: the Panda).
+    ``config/robots/``, a YAML path or a RobotConfig; None: the Panda). ``limit_fraction`` multiplies
+    the file's acceleration and jerk fractions (:func:`~cvmpc_ros.control.limits.scale_limits`);
+    ``extra_costs`` come after the file's terms.
 
     Raises:
         NotFoundError: unknown controller, object or model (lists the available names).
@@ -63,7 +68,8 @@ def make_controller(name: str | Path, obj: str | Path | ObjectSpec | None, *, mu
         ModelError: a model of the wrong kind / observation set, or a damaged one.
     """
     dev = check_device(device)
-    spec = load_controller_spec(name, mu=mu, model=model, lam=lam, members=members, weight=weight)
+    spec = scale_limits(load_controller_spec(name, mu=mu, model=model, lam=lam, members=members, weight=weight),
+                        limit_fraction)
     o = obj if isinstance(obj, ObjectSpec) or obj is None else load_object(obj)
     return WaiterController(spec, panda or build_robot_model(robot), o, workspace or load_workspace(),
-                            device=dev, dtype=dtype, extra_costs=value_cost(spec, dev, dtype))
+                            device=dev, dtype=dtype, extra_costs=[*value_cost(spec, dev, dtype), *extra_costs])
