@@ -50,7 +50,7 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def progress_printer(total_cells: int) -> tuple[Any, Any]:
+def progress_printer() -> tuple[Any, Any]:
     """(on_episode, on_cell) callbacks that print one line per episode and per cell."""
     from cvmpc_ros.cli.eval import episode_line
     from cvmpc_ros.evaluation.sweep import cell_stats
@@ -71,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
 
     spec = load_sweep_spec(args.spec)
     n = len(cells(spec))
-    on_episode, on_cell = progress_printer(n)
+    on_episode, on_cell = progress_printer()
     result = run_sweep(spec, args.out, episodes=args.episodes, on_episode=on_episode, on_cell=on_cell,
                        log=lambda s: print(s, flush=True), **engine_kwargs(args))
     print(f"sweep {args.spec}: {n} cells in {args.out} ({len(result.ran)} run now)")

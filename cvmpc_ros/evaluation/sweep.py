@@ -572,7 +572,7 @@ def write_json_atomic(path: Path, data: Any) -> None:
 
 
 def run_sweep(spec: SweepSpec, out: str | Path, *, episodes: int | None = None, workers: int = 1,
-              ray_address: str | None = None, use_ray: bool = False,
+              ray_address: str | None = None, use_ray: bool = False, cache: str | Path | None = None,
               on_episode: Callable[[Cell, int, EpisodeResult], None] | None = None,
               on_cell: Callable[[CellOutcome, int, int], None] | None = None,
               log: Callable[[str], None] = print) -> SweepResult:
@@ -582,6 +582,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, episodes: int | None = None, 
         episodes: overrides every cell's episode count.
         workers: processes of the local pool, or the CPUs of a local Ray instance.
         use_ray / ray_address: episodes as Ray tasks, on a local instance (no address) or a cluster.
+        cache: where the demonstrations and models go (``_data/``, ``_models/``; default ``out``):
+            sweeps that share it share every collection and model of the same settings.
         on_episode: called as each episode finishes; on_cell(outcome, k, n) as each cell is
             written (or found), k of n cells.
     """
@@ -596,6 +598,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, episodes: int | None = None, 
     if out.exists() and not out.is_dir():
         raise InputError(f"{out} exists and is not a directory")
     out.mkdir(parents=True, exist_ok=True)
+    store = out if cache is None else Path(cache)
     all_cells = cells(spec)
     n = len(all_cells)
     outcomes: dict[str, CellOutcome] = {}
@@ -615,7 +618,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, episodes: int | None = None, 
             continue
         model = ctrl = None
         if plan is not None:
-            mdir = ensure_model(out, plan, workers, log)
+            mdir = ensure_model(store, plan, workers, log)
             model, ctrl = str(mdir.resolve()), controller_for_model(mdir, cell.eval["controller"], plan.obs)
         cfg = cell_config(cell, episodes, workers, model, ctrl)
         pending.append((cell, cfg, [g.tolist() for g in episode_goals(cfg)]))
