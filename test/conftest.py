@@ -48,3 +48,19 @@ def panda():  # type: ignore[no-untyped-def]
     from cvmpc_ros.robot.model import build_panda_model
 
     return build_panda_model()
+
+
+#: the shipped robot profiles (config/robots/)
+ROBOTS = ("panda", "fr3")
+_ROBOT_MODELS: dict[str, object] = {}
+
+
+@pytest.fixture(params=ROBOTS)
+def robot_model(request: pytest.FixtureRequest):  # type: ignore[no-untyped-def]
+    """The model of each shipped robot profile (built once per session and profile)."""
+    from cvmpc_ros.robot.model import build_robot_model
+
+    name = str(request.param)
+    if name not in _ROBOT_MODELS:
+        _ROBOT_MODELS[name] = build_robot_model(name)
+    return _ROBOT_MODELS[name]

@@ -23,7 +23,8 @@ def _random_states(panda, rng: np.random.Generator, n: int):  # type: ignore[no-
 
 
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
-def test_tray_state_matches_pinocchio(panda, rng, device, dtype) -> None:  # type: ignore[no-untyped-def]
+def test_tray_state_matches_pinocchio(robot_model, rng, device, dtype) -> None:  # type: ignore[no-untyped-def]
+    panda = robot_model  # every profile: the batched kinematics read any Pinocchio model
     q, dq, ddq = _random_states(panda, rng, N_STATES)
     kin = TrayKinematics(panda, dtype=dtype, device=device)
 
@@ -83,7 +84,10 @@ def test_acceleration_is_the_derivative_of_velocity(panda, rng) -> None:  # type
     assert err_a < 1e-5 and err_al < 1e-5, f"finite-difference mismatch a {err_a}, alpha {err_al}"
 
 
-def test_home_configurations_level_and_well_conditioned(panda) -> None:  # type: ignore[no-untyped-def]
+def test_home_configurations_level_and_well_conditioned(robot_model) -> None:  # type: ignore[no-untyped-def]
+    """Every profile's starts: a level tray, far from singularities and from the position limits
+    (the FR3's: its datasheet range)."""
+    panda = robot_model
     kin = TrayKinematics(panda, dtype=torch.float64)
     for name, _q in panda.config.home:
         q = torch.tensor(panda.config.home_q(name))

@@ -67,6 +67,9 @@ class SafetyFilter:
         self.v_datasheet = np.array(limits.velocity)
         self.a_max = np.array(limits.acceleration) * cfg.acceleration_fraction
         self.j_max = np.array(limits.jerk) * cfg.jerk_fraction
+        #: [rad] (nq,) the most a joint travels in one period: where the position-dependent
+        #: velocity limit is read ahead of the next knot
+        self.lookahead = cfg.dt * self.v_max + 0.5 * cfg.dt * cfg.dt * self.a_max
         self.ddq_prev = np.zeros_like(self.lo)
         self.last: SafeCommand | None = None
 
@@ -121,11 +124,14 @@ class SafetyFilter:
         v_hi = np.minimum(np.minimum(self.v_max, np.sqrt(self.a_max * room_hi)), APPROACH_GAIN * room_hi)
         v_lo = np.minimum(np.minimum(self.v_max, np.sqrt(self.a_max * room_lo)), APPROACH_GAIN * room_lo)
         if self.position_velocity is not None:
-            # The robot's own position-dependent limit (FR3), at the next knot: the upper bound falls
-            # as q rises, so it is taken at the highest position the knot can reach within the hard
-            # interval (the lower bound's magnitude at the lowest), and holds wherever the knot lands.
-            b_lo, _ = self.velocity_bounds(q1 + dt * dt * lo / 6.0)
-            _, b_hi = self.velocity_bounds(q1 + dt * dt * hi / 6.0)
+            # The robot's own position-dependent limit B(q) (FR3). The upper bound falls as q rises,
+            # so it is taken at the highest position the next knot can reach within the hard
+            # interval, and one more period of travel (lookahead) beyond: a knot's acceleration
+            # acts through a ramp, so from a knot at B(q' + lookahead) full braking keeps the
+            # velocity of the knot after it at most the same while the bound there is at least
+            # as high, and B holds at every knot. The lower bound mirrors it.
+            b_lo, _ = self.velocity_bounds(q1 + dt * dt * lo / 6.0 - self.lookahead)
+            _, b_hi = self.velocity_bounds(q1 + dt * dt * hi / 6.0 + self.lookahead)
             v_hi = np.minimum(v_hi, b_hi)
             v_lo = np.minimum(v_lo, -b_lo)
         # the exact bound of the ramp, 2 (v - dq) / dt - a0, alone lets the knot accelerations swing

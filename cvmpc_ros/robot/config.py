@@ -166,10 +166,12 @@ class RobotConfig:
             _rename(root, self.urdf_prefix, self.arm_prefix)
         links = {el.get("name") for el in root.iter("link")}
         if self.hand is not None and self.hand.link not in links:
-            if self.hand.parent not in links:
+            if self.hand.parent in links:
+                _add_hand(root, self.hand)
+            elif self.description is None:
                 raise ConfigError(f"flange link '{self.hand.parent}' not in {self.urdf_label}",
                                   path=self.source, field="robot.hand.parent")
-            _add_hand(root, self.hand)
+            # a robot_description with other names: the model's joint-name check says so
         return ET.tostring(root, encoding="unicode")
 
 

@@ -109,6 +109,12 @@ def build_robot_model(config: RobotConfig | str | Path | None = None) -> RobotMo
         lock_ids.append(jid)
         q_ref[full.joints[jid].idx_q] = value
     if cfg.description is not None:
+        movable = [full.names[j] for j in range(1, full.njoints) if full.joints[j].nq > 0]
+        missing = [n for n in cfg.joint_names if n not in movable]
+        if missing:
+            raise ConfigError(
+                f"robot_description lacks the profile's joints {missing} (robot '{cfg.name}', arm_prefix "
+                f"'{cfg.arm_prefix}'); its movable joints: {movable}", path=cfg.source, field="robot_description")
         # any other movable joint of a robot_description (e.g. the fingers of a hand the profile
         # does not list) is locked at its value in the profile, else at 0 within its limits
         for jid in range(1, full.njoints):
