@@ -66,11 +66,12 @@ import numpy as np
 from cvmpc_ros.nodes.runtime import spin_node
 
 HELP = """\
-The MuJoCo simulation of the Panda robot waiter as a ROS 2 node (node name 'sim_bridge'), with
-the robot's joint_trajectory_controller (ROS 2 Jazzy JTC) emulated.
+The MuJoCo simulation of the robot waiter (a Franka Panda or FR3) as a ROS 2 node (node name
+'sim_bridge'), with the robot's joint_trajectory_controller (ROS 2 Jazzy JTC) emulated.
 
 Publishes (robot-clock stamps from 1.0 s, reliable QoS depth 10):
-  /joint_states      sensor_msgs/JointState     measured q, dq, tau of panda_joint1..7
+  /joint_states      sensor_msgs/JointState     measured q, dq, tau of the 7 arm joints
+                     (panda_joint1..7; fr3_joint1..7 with robot:=fr3)
   /clock             rosgraph_msgs/Clock        simulation time (use_sim_time for other nodes)
   /sim/tray_pose     geometry_msgs/PoseStamped  tray pose, frame 'world' (robot base)
   /sim/object_pose   geometry_msgs/PoseStamped  object pose, frame 'tray'
@@ -91,6 +92,10 @@ Services:
                      repeats bit for bit) and a stamped trajectory whose first point lies more
                      than 0.05 s before that is ignored (the robot was moved under it)
 Parameters (--ros-args -p NAME:=VALUE, or --params-file config/sim_bridge.yaml):
+  robot              robot profile: a name of config/robots/ ('panda', 'fr3') or a YAML path
+                     (default 'panda'); joint names, limits, starts and the model come from it
+  arm_prefix         prefix of the joint names (default '': the profile's, panda_ / fr3_; e.g.
+                     left_fr3_ for an arm whose franka_ros2 arm_id is left_fr3)
   object             object name or YAML path (default 'cube')
   start              start configuration 'center' or 'left' (default 'center')
   sync               lockstep: each valid joint_command advances one control period (default false)
@@ -172,6 +177,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         to_marker_array,
         to_pose_stamped,
     )
+    from cvmpc_ros.robot.config import load_robot_config
     from sim_bridge.jtc import JtcConfig, OnClock, TrajectoryExecutor, TrajectoryRejected
     from sim_bridge.markers import GOAL_ID, scene_markers
     from sim_bridge.simulator import CLOCK_START, Simulator, StepResult
@@ -189,6 +195,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                     d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi)]
                 return d
 
+            robot = str(self.declare_parameter(
+                "robot", "panda", desc("robot profile: a name of config/robots/ or a YAML path")).value)
+            arm_prefix = str(self.declare_parameter(
+                "arm_prefix", "", desc("joint name prefix ('': the profile's, panda_ / fr3_)")).value)
             obj = str(self.declare_parameter("object", "cube", desc("object name or YAML path")).value)
             self.start = str(self.declare_parameter("start", "center", desc("'center' or 'left'")).value)
             self.sync = bool(self.declare_parameter("sync", False, desc("lockstep mode")).value)
@@ -210,8 +220,9 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             clock_rate = float(self.declare_parameter(
                 "clock_rate", 100.0, desc("[Hz] real time: /clock rate, at most joint_state_rate", 1.0, 1000.0)).value)
             check_mode(tracking, field="tracking")  # before the (slow) simulator is built
+            robot_cfg = load_robot_config(robot, arm_prefix=arm_prefix or None)
 
-            self.sim = Simulator(object=obj, tracking=tracking)
+            self.sim = Simulator(object=obj, robot=robot_cfg, tracking=tracking)
             self.names = list(self.sim.panda_cfg.joint_names)
             self.period = self.sim.config.control_period
             self.h = self.sim.physics.timestep
@@ -324,7 +335,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                 stamp = sec_to_time(self.now())
             self.pub_diag.publish(to_diagnostic_array(
                 f"{self.get_name()}: simulated robot", "ok", "running", values,
-                stamp=stamp, hardware_id="panda-sim"))
+                stamp=stamp, hardware_id=f"{self.sim.panda_cfg.name}-sim"))
 
         # ------------------------------------------------------------ callbacks
         def on_command(self, msg: JointTrajectory) -> None:

@@ -21,7 +21,7 @@ from ros_helpers import domain_id, ros_client, spin_until, start_node, stop
 
 from cvmpc_ros.control.joint_trajectory import rolling
 from cvmpc_ros.nodes.processes import interrupt, node_command
-from cvmpc_ros.robot.config import load_panda_config
+from cvmpc_ros.robot.config import load_robot_config
 from sim_bridge.jtc import JtcConfig, TrajectoryRejected, validate
 from sim_bridge.node import RESET_CLOCK_GRID, RESET_GAP, offset_after_reset, rejection_kind
 
@@ -135,12 +135,14 @@ def _rolling_msg(stamp: float, home: np.ndarray, k: int, names: list[str], n: in
 
 @pytest.fixture
 def ros(request: pytest.FixtureRequest) -> Iterator[dict[str, Any]]:
-    """A sim_bridge subprocess (``request.param``: sync) and an rclpy node in its private domain;
-    ``out`` is the bridge's output once it is stopped (for the tests' own checks)."""
-    sync = bool(request.param)
+    """A sim_bridge subprocess (``request.param``: sync, or (sync, robot profile)) and an rclpy node
+    in its private domain; ``out`` is the bridge's output once it is stopped (for the tests' own
+    checks)."""
+    sync, robot = request.param if isinstance(request.param, tuple) else (request.param, "panda")
     dom = domain_id()  # each test its own domain
-    proc = start_node([*_bridge_cmd(), "--ros-args", "-p", f"sync:={str(sync).lower()}"], dom, REPO)
-    env: dict[str, Any] = {"proc": proc, "out": None}
+    proc = start_node([*_bridge_cmd(), "--ros-args", "-p", f"sync:={str(bool(sync)).lower()}",
+                       "-p", f"robot:={robot}"], dom, REPO)
+    env: dict[str, Any] = {"proc": proc, "out": None, "robot": robot}
     try:
         with ros_client(dom, "test_sim_bridge") as (node, ex):
             env |= {"node": node, "ex": ex}
@@ -207,7 +209,7 @@ def _start(ros: dict[str, Any]) -> tuple[_Listener, Any, Any, list[str], np.ndar
     from std_srvs.srv import Trigger
     from trajectory_msgs.msg import JointTrajectory
 
-    cfg = load_panda_config()
+    cfg = load_robot_config(ros["robot"])
     names = list(cfg.joint_names)
     node = ros["node"]
     lis = _Listener(node, names)
@@ -230,12 +232,13 @@ def _call_reset(ros: dict[str, Any], reset: Any) -> None:
 
 # ---------------------------------------------------------------- sync (lockstep)
 @pytest.mark.ros
-@pytest.mark.parametrize("ros", [True], indirect=True)
+@pytest.mark.parametrize("ros", [(True, "panda"), (True, "fr3")], indirect=True, ids=["panda", "fr3"])
 def test_lockstep_follows_rolling_trajectories_with_ground_truth_and_reset(ros: dict[str, Any]) -> None:
     """Each rolling trajectory (the rest of a min-jerk motion of joint 1, stamped with the newest
     state's time) advances exactly one control period; the joints follow it and hold its end;
     ground truth comes once per period; ~/reset puts the robot back, the clock on to the next multiple
-    of 100 s, and a message from before it is ignored."""
+    of 100 s, and a message from before it is ignored. For each robot profile (robot:=fr3 publishes
+    and accepts fr3_joint1..7)."""
     lis, pub, reset, names, home = _start(ros)
     q0, _, t0 = lis.states[-1]
     assert t0 == pytest.approx(CLOCK_START, abs=1e-9), "the clock starts at CLOCK_START"
