@@ -26,3 +26,17 @@ controller:
     world_frame: world              # goals on /goal_pose must be in this frame
     device: cpu                     # torch device of the MPC
     torch_threads: 1                # torch intra-op threads (small tensors: 1 is fastest)
+    # Hardware safety (the simulation's values; config/controller_real.yaml has the real arm's)
+    start_enabled: true             # false: goals are rejected until ~/enable true
+    halt_disables: false            # true: a halt (stale state, a limit) also disables: ~/enable true,
+                                    #   then a new goal, resume
+    limit_fraction: 1.0             # [-] (0, 1]: times the controller file's acceleration and jerk
+                                    #   fractions (safety filter, rollouts, braking tail)
+    motion_bounds: true             # every sent knot, braking tail included: the tray origin inside the
+                                    #   workspace box (config/workspace.yaml) + box_margin, every collision
+                                    #   sphere (config/collision.yaml) table_clearance above the table
+    table_height: 0.0               # [m] world z of the table top (0: the plane the base stands on)
+    table_clearance: 0.02           # [m]
+    box_margin: 0.03                # [m] how far the tray origin may pass the workspace box
+    bounds_cost_weight: 100000.0    # [1/m^2] the same bounds priced on the MPC rollouts (tray only; 0: off)
+    collision: ""                   # collision-sphere file; empty = the shipped config/collision.yaml
