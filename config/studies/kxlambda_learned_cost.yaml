@@ -1,0 +1,22 @@
+title: "Ensemble size K × pessimism λ, learned one-step cost (paper Fig. 3b)"
+description: >-
+  The `mpc-learned-cost` baseline: the first K members of a 100-member ensemble of one-step slip
+  costs (regressed on the cost labels instead of the Bellman target), trained on the same 50 centre
+  demonstrations as the value-ensemble heatmap (kxlambda_value; same collection, shared through
+  the cache), for each pessimism λ; 20 goals per cell (seed 0). The term's weight stays the
+  controller's (100).
+sweeps:
+  main:
+    eval: {controller: mpc-learned-cost, object: cube, episodes: 20, seed: 0, start: center}
+    collect: {episodes: 50, object: cube, start: center, seed: 0, controller: mpc-friction, mu_max: 1.0}
+    train: {ensemble: 100, seed: 0}
+    grid:
+      members: [5, 10, 20, 40, 80, 100]
+      lam: [1.0, 2.0, 5.0, 10.0, 20.0, 50.0]
+paper:
+  source: "Fig. 3b"
+  note: >-
+    Lower success than the value functions overall; K = 100 is best, and the success is high only
+    at λ = 1, dropping sharply at other λ (numbers in the figure only).
+  cells:
+    - {values: {members: 100, lam: 1.0}, text: "best"}

@@ -1,0 +1,30 @@
+title: "Observation sets of the value functions (paper appendix tables tab:same_loc, tab:diff_start_loc)"
+description: >-
+  Value ensembles (K = 80) on each observation set — full [p, v, a, R], vel_acc_rot [v, a, R],
+  vel_acc [v, a], rot [R] — trained on the same 50 demonstrations from the centre start, tested on
+  60 goals from the centre (same start as the training) and 60 from the left start (goals on the
+  right half: a start never seen in training). `cvmpc` expects vel_acc_rot; on the other sets it
+  runs as a variant that differs only in the observation set.
+sweeps:
+  main:
+    eval: {controller: cvmpc, object: cube, episodes: 60, seed: 0}
+    collect: {episodes: 50, object: cube, start: center, seed: 0, controller: mpc-friction, mu_max: 1.0}
+    train: {ensemble: 80, seed: 0}
+    grid:
+      train.obs: [full, vel_acc_rot, vel_acc, rot]
+      start: [center, left]
+paper:
+  source: "appendix tables tab:same_loc (same start) and tab:diff_start_loc (different start)"
+  note: >-
+    Same start: full, vel_acc_rot and rot succeed in 100 %, vel_acc (no rotation) in 5 %.
+    Different start: rot is best (66.7 %), vel_acc_rot 56.7 %, full 28.3 % (the position does not
+    generalise to another start), vel_acc 5 %.
+  cells:
+    - {values: {train.obs: full, start: center}, success: 100.0}
+    - {values: {train.obs: vel_acc_rot, start: center}, success: 100.0}
+    - {values: {train.obs: vel_acc, start: center}, success: 5.0}
+    - {values: {train.obs: rot, start: center}, success: 100.0}
+    - {values: {train.obs: full, start: left}, success: 28.33}
+    - {values: {train.obs: vel_acc_rot, start: left}, success: 56.67}
+    - {values: {train.obs: vel_acc, start: left}, success: 5.0}
+    - {values: {train.obs: rot, start: left}, success: 66.67}
