@@ -31,7 +31,7 @@ def fast_motion(sim: Simulator, fraction: float = LIMIT_FRACTION) -> Motion:
     """A fast analytic joint motion from the current state (at rest) of ``sim``.
 
     Every joint follows ``q0 + A (1 - cos(w t))`` with ``A w = fraction * dq_max`` and
-    ``A w^2 = fraction * ddq_max`` (datasheet limits of ``config/panda.yaml``): velocity and
+    ``A w^2 = fraction * ddq_max`` (datasheet limits of the robot profile): velocity and
     acceleration peak at ``fraction`` of the limits. ``t`` is the time since the current state.
     """
     lim = sim.panda_cfg.limits
@@ -81,7 +81,8 @@ def executor(sim: Simulator, trajectory: JointTrajectory | None = None, *,
     return ex
 
 
-def tracking_report(seed: int = 0, object: str = "cube", tracking: str | None = None) -> dict[str, float | list[float]]:
+def tracking_report(seed: int = 0, object: str = "cube", tracking: str | None = None,
+                    robot: str = "panda") -> dict[str, float | list[float]]:
     """Joint-tracking error of the emulated robot on the fast 5 s trajectory.
 
     The trajectory (a point per control period, followed through the JTC executor's quintic
@@ -94,7 +95,7 @@ def tracking_report(seed: int = 0, object: str = "cube", tracking: str | None = 
         "max_velocity_error_rad_s": [rad/s], "saturated_periods": number of periods in which some
         torque hit its limit, "seconds": trajectory length [s]}.
     """
-    sim = Simulator(object, tracking=tracking)
+    sim = Simulator(object, robot=robot, tracking=tracking)
     sim.reset(seed=seed)
     motion = fast_motion(sim)
     ex = executor(sim, trajectory_of(sim, motion, TRAJECTORY_SECONDS), allow_nonzero_end=True)
@@ -117,7 +118,7 @@ def tracking_report(seed: int = 0, object: str = "cube", tracking: str | None = 
     }
 
 
-def bench_physics(seconds: float = 5.0, object: str = "cube") -> dict[str, float]:
+def bench_physics(seconds: float = 5.0, object: str = "cube", robot: str = "panda") -> dict[str, float]:
     """Speed of the lockstep simulator (1 kHz physics + JTC executor + joint controller) with ``object``.
 
     Runs ``seconds`` of simulated time following small sinusoidal joint motions about the home
@@ -128,7 +129,7 @@ def bench_physics(seconds: float = 5.0, object: str = "cube") -> dict[str, float
         wall-clock second, "control_steps_per_s": control periods per wall-clock second,
         "simulated_s": [s], "wall_s": [s]}.
     """
-    sim = Simulator(object)
+    sim = Simulator(object, robot=robot)
     r = sim.reset()
     q0 = r.q.copy()
     T = sim.config.control_period

@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 
+from cvmpc_ros.cli.robot_option import add_robot_argument
+
 BUDGET_MS = 20.0  #: [ms] one period of the 50 Hz control loop
 
 
@@ -46,6 +48,7 @@ def register(sub: Any) -> None:
     p.add_argument("--chunk", type=int, default=None, help="override value_ensemble.chunk (0: auto tiles)")
     p.add_argument("--ensemble-threads", type=int, default=None,
                    help="override value_ensemble.threads (0: as many as --mpc-threads)")
+    add_robot_argument(p)
     p.set_defaults(func=run)
 
 
@@ -65,18 +68,18 @@ def controller_spec(name: str, stride: int | None = None, chunk: int | None = No
     return dataclasses.replace(spec, value_ensemble=dataclasses.replace(spec.value_ensemble, **kw))
 
 
-def build_controller(spec: Any, obj: Any, device: str, panda: Any = None) -> Any:
-    """make_controller for a spec object (``controller_spec``)."""
+def build_controller(spec: Any, obj: Any, device: str, panda: Any = None, robot: str = "panda") -> Any:
+    """make_controller for a spec object (``controller_spec``), on ``panda`` or the profile ``robot``."""
     import torch
 
     from cvmpc_ros.control.controller import WaiterController
     from cvmpc_ros.control.factory import value_cost
     from cvmpc_ros.control.workspace import load_workspace
     from cvmpc_ros.devices import check_device
-    from cvmpc_ros.robot.model import build_panda_model
+    from cvmpc_ros.robot.model import build_robot_model
 
     dev = check_device(device)
-    return WaiterController(spec, panda or build_panda_model(), obj, load_workspace(), device=dev,
+    return WaiterController(spec, panda or build_robot_model(robot), obj, load_workspace(), device=dev,
                             dtype=torch.float32, extra_costs=value_cost(spec, dev, torch.float32))
 
 
@@ -99,13 +102,13 @@ class _TimedTerm:
         return out
 
 
-def bench_kinematics(device: str, batch: int = 10_000, repeats: int = 20) -> dict[str, Any]:
+def bench_kinematics(device: str, batch: int = 10_000, repeats: int = 20, robot: str = "panda") -> dict[str, Any]:
     import torch
 
     from cvmpc_ros.robot.kinematics import TrayKinematics
-    from cvmpc_ros.robot.model import build_panda_model
+    from cvmpc_ros.robot.model import build_robot_model
 
-    panda = build_panda_model()
+    panda = build_robot_model(robot)
     rng = np.random.default_rng(0)
     q = rng.uniform(panda.q_lower, panda.q_upper, (batch, 7))
     dq = rng.uniform(-2, 2, (batch, 7))
@@ -137,7 +140,7 @@ def bench_kinematics(device: str, batch: int = 10_000, repeats: int = 20) -> dic
 
 
 def bench_mpc_steps(device: str, steps: int, names: list[str] | None = None, stride: int | None = None,
-                    chunk: int | None = None, threads: int | None = None) -> dict[str, Any]:
+                    chunk: int | None = None, threads: int | None = None, robot: str = "panda") -> dict[str, Any]:
     """Median / p95 MPC step of each controller (``names``; default all), its whole period, and for
     those with a value term the time inside that term (``value_ms``) and its stride."""
     import torch
@@ -145,10 +148,10 @@ def bench_mpc_steps(device: str, steps: int, names: list[str] | None = None, str
     from cvmpc_ros.control.costs.value_ensemble import ValueEnsembleCost
     from cvmpc_ros.control.spec import controller_names
     from cvmpc_ros.objects import load_object
-    from cvmpc_ros.robot.model import build_panda_model
+    from cvmpc_ros.robot.model import build_robot_model
 
     obj = load_object("cube")
-    panda = build_panda_model()
+    panda = build_robot_model(robot)
     out: dict[str, Any] = {}
     for name in names or controller_names():
         spec = controller_spec(name, stride, chunk, threads)
@@ -240,7 +243,8 @@ def bench_layer_matmuls(K: int, sizes: list[int], states: int, repeats: int = 10
 
 
 def bench_ensemble(device: str, repeats: int = 30, stride: int | None = None, chunk: int | None = None,
-                   threads: int | None = None, controller: str = "cvmpc", seed: int = 0) -> dict[str, Any]:
+                   threads: int | None = None, controller: str = "cvmpc", seed: int = 0,
+                   robot: str = "panda") -> dict[str, Any]:
     """The value term of ``controller`` on one rollout of its own (N particles x H steps of random
     accelerations from the home pose), exactly as the MPC step calls it.
 
@@ -258,7 +262,7 @@ def bench_ensemble(device: str, repeats: int = 30, stride: int | None = None, ch
     from cvmpc_ros.objects import load_object
 
     spec = controller_spec(controller, stride, chunk, threads)
-    ctrl = build_controller(spec, load_object("cube"), device)
+    ctrl = build_controller(spec, load_object("cube"), device, robot=robot)
     term = next(c for c in ctrl.rollout.costs if isinstance(c, ValueEnsembleCost))
     N, H = spec.mppi.num_particles, spec.mppi.horizon
     dev, dt = ctrl.device, ctrl.dtype
@@ -299,7 +303,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"note        1-min load average {load1:.1f} before the run: other processes share the CPUs and "
               f"inflate wall times (compare the ratios, which are measured in the same run)")
     if "kinematics" in want:
-        k = bench_kinematics(args.device)
+        k = bench_kinematics(args.device, robot=args.robot)
         res["kinematics"] = k
         print(f"kinematics  batch {k['batch']}: float32 {k['float32']['ms']:.1f} ms "
               f"({k['float32']['states_per_s'] / 1e6:.2f} M states/s), float64 {k['float64']['ms']:.1f} ms; "
@@ -308,14 +312,14 @@ def run(args: argparse.Namespace) -> int:
     if "physics" in want:
         from sim_bridge.bench import bench_physics
 
-        ph = bench_physics()
+        ph = bench_physics(robot=args.robot)
         res["physics"] = ph
         print("physics     " + ", ".join(f"{k} {v:.1f}" if isinstance(v, float) else f"{k} {v}"
                                          for k, v in ph.items()))
     if "tracking" in want:
         from sim_bridge.bench import tracking_report
 
-        tr = tracking_report()
+        tr = tracking_report(robot=args.robot)
         res["tracking"] = tr
         print("tracking    " + ", ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}"
                                          for k, v in tr.items()))
@@ -328,7 +332,7 @@ def run(args: argparse.Namespace) -> int:
     over = {"stride": args.stride, "chunk": args.chunk, "threads": args.ensemble_threads}
     if "ensemble" in want:
         torch.set_num_threads(args.mpc_threads)  # the term as the node runs it (its pass: value_ensemble.threads)
-        en = bench_ensemble(args.device, **over)
+        en = bench_ensemble(args.device, **over, robot=args.robot)
         torch.set_num_threads(args.threads)
         mm = bench_matmul(device=args.device)
         lm = bench_layer_matmuls(en["K"], en["sizes"], en["states"], device=args.device)
@@ -353,7 +357,7 @@ def run(args: argparse.Namespace) -> int:
               f"{100 * en['cpu_share_of_matmul']:.0f} %")
     if "mpc_step" in want:
         torch.set_num_threads(args.mpc_threads)
-        ms = bench_mpc_steps(args.device, args.steps, args.controllers, **over)
+        ms = bench_mpc_steps(args.device, args.steps, args.controllers, **over, robot=args.robot)
         torch.set_num_threads(args.threads)
         res["mpc_step"] = ms
         for name, m in ms.items():

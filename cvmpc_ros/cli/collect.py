@@ -8,6 +8,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from cvmpc_ros.cli.robot_option import add_robot_argument
+
 
 def register(sub: Any) -> None:
     p = sub.add_parser(
@@ -36,6 +38,7 @@ def register(sub: Any) -> None:
     p.add_argument("--tracking", choices=("computed_torque", "franka_pid"), default=None,
                    help="how the simulated arm tracks the trajectory (default: config/sim.yaml)")
     p.add_argument("--workers", type=int, default=2)
+    add_robot_argument(p)
     p.set_defaults(func=run)
 
 
@@ -53,6 +56,9 @@ def run(args: argparse.Namespace) -> int:
         if v is not None and not v > 0:
             raise InputError(f"--{name.replace('_', '-')} must be > 0")
     load_object(args.object)
+    from cvmpc_ros.robot.config import load_robot_config
+
+    load_robot_config(args.robot)  # fail fast on a bad profile
     existing = sorted(args.output_dir.glob("episode_*.mcap")) if args.output_dir.is_dir() else []
     if existing:
         raise InputError(f"{args.output_dir} already holds {len(existing)} episode bags; bags are never "
@@ -60,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     cfg = CollectConfig(tracking=args.tracking, output_dir=args.output_dir, episodes=args.episodes,
                         object=args.object, start=args.start,
                         seed=args.seed, controller=args.controller, mu=args.mu, mu_max=args.mu_max,
-                        time_limit=args.time_limit, workers=args.workers)
+                        time_limit=args.time_limit, workers=args.workers, robot=str(args.robot))
     bar = tqdm(total=args.episodes, desc="collect", unit="ep", file=sys.stderr)
     t0 = time.perf_counter()
     n_ok = 0

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from cvmpc_ros.cli.robot_option import add_robot_argument
 from cvmpc_ros.nodes.processes import interrupt, node_command
 
 
@@ -40,6 +41,7 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--time-limit", type=float, default=8.0, help="[s] simulated time per goal")
     p.add_argument("--out", type=Path, default=Path("out/demo"), help="directory for bags, logs and the PNG")
+    add_robot_argument(p)
     p.set_defaults(func=run)
 
 
@@ -86,7 +88,7 @@ def wait_for_log(path: Path, text: str, proc: subprocess.Popen[bytes], timeout: 
     return False
 
 
-def summarize_bag(path: Path, time_limit: float = 8.0) -> dict[str, Any]:
+def summarize_bag(path: Path, time_limit: float = 8.0, robot: str = "panda") -> dict[str, Any]:
     """Per-goal figures from a recorded episode, from the simulator's ground truth alone
     (/joint_states, /sim/tray_pose, /sim/object_pose) on the robot clock of their stamps.
 
@@ -104,7 +106,7 @@ def summarize_bag(path: Path, time_limit: float = 8.0) -> dict[str, Any]:
     from cvmpc_ros.bags.reader import read_bag
     from cvmpc_ros.evaluation.metrics import SLIP_LIMIT, Settling
     from cvmpc_ros.nodes.demonstrator_node import tray_speed
-    from cvmpc_ros.robot.config import load_panda_config
+    from cvmpc_ros.robot.config import load_robot_config
     from cvmpc_ros.rotations import quat_wxyz_to_rotation
     from sim_bridge.simulator import Simulator, load_simulator_config
 
@@ -121,7 +123,7 @@ def summarize_bag(path: Path, time_limit: float = 8.0) -> dict[str, Any]:
     except (ValueError, TypeError):
         goal = np.full(3, np.nan)
     start = meta.get("start", "center")
-    panda = load_panda_config()
+    panda = load_robot_config(robot)  # the bag's joint names and start configurations
     period_ns = round(load_simulator_config().control_period * 1e9)
     names = list(panda.joint_names)
     js: dict[int, np.ndarray] = {}
@@ -133,7 +135,7 @@ def summarize_bag(path: Path, time_limit: float = 8.0) -> dict[str, Any]:
     origin = episode_origin(js_t, np.array([js[t] for t in js_t]).reshape(len(js_t), len(names)),
                             panda.home_q(start), period_ns)
     # the slip as the bridge computes it: the object's displacement in the tray frame since the reset
-    p_obj0 = Simulator(meta.get("object", "cube")).reset(start=start).object_pos
+    p_obj0 = Simulator(meta.get("object", "cube"), robot=panda).reset(start=start).object_pos
     slip_at = {stamp(x): float(np.linalg.norm(xyz(x.pose.position) - p_obj0))
                for x in (m.decode() for m in c.topic("/sim/object_pose"))}
     poses: dict[int, Any] = {}
@@ -217,7 +219,7 @@ def run(args: argparse.Namespace) -> int:
 
     if args.goals < 1:
         raise InputError("--goals must be >= 1")
-    make_controller(args.controller, args.object)  # fail fast on a bad name, object or model
+    make_controller(args.controller, args.object, robot=args.robot)  # fail fast on a bad name, object, model
     out: Path = args.out
     bags = out / "bags"
     if bags.exists() and any(bags.glob("*.mcap")):
@@ -226,12 +228,16 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, ROS_DOMAIN_ID=str(100 + os.getpid() % 100), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONUNBUFFERED="1")
-    common = ["-p", f"object:={args.object}", "-p", "use_sim_time:=true"]
+    # every node reads the same robot profile (a node that does not declare `robot` ignores it)
+    robot = ["-p", f"robot:={args.robot}"]
+    common = ["-p", f"object:={args.object}", "-p", "use_sim_time:=true", *robot]
     specs = {
-        "sim_bridge": [*node_command("sim_bridge"), "--ros-args", "-p", "sync:=true", "-p", f"object:={args.object}"],
+        "sim_bridge": [*node_command("sim_bridge"), "--ros-args", "-p", "sync:=true", "-p", f"object:={args.object}",
+                       *robot],
         "controller": [*node_command("controller"), "--ros-args", "-p", f"controller:={args.controller}",
                        "-p", "sync:=true", *common],
-        "recorder": [*node_command("recorder"), "--ros-args", "-p", f"output_dir:={bags}", "-p", "use_sim_time:=true"],
+        "recorder": [*node_command("recorder"), "--ros-args", "-p", f"output_dir:={bags}", "-p", "use_sim_time:=true",
+                     *robot],
     }
     print(f"cvmpc demo: sim_bridge + controller ({args.controller}) + recorder + demonstrator on ROS_DOMAIN_ID "
           f"{env['ROS_DOMAIN_ID']} (localhost); {args.goals} goals, object {args.object}; logs in {out}")
@@ -260,7 +266,7 @@ def run(args: argparse.Namespace) -> int:
     if rc != 0:
         raise CvmpcError(f"the demonstrator exited with {rc}; see {out / 'demonstrator.log'}")
     files = sorted(bags.glob("*.mcap"))
-    rows = [summarize_bag(f, args.time_limit) for f in files if f.stat().st_size > 0]
+    rows = [summarize_bag(f, args.time_limit, args.robot) for f in files if f.stat().st_size > 0]
     rows = [r for r in rows if len(r["t"])]
     print(f"{'goal [m]':<22} {'result':<8} {'slip[mm]':>8} {'time[s]':>7} {'tilt[deg]':>9} {'|v|max':>7}  bag")
     for r in rows:

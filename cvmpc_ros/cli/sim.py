@@ -6,13 +6,15 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from cvmpc_ros.cli.robot_option import add_robot_argument
+
 
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "sim",
         help="the same waiter run in-process (lockstep simulator, no ROS)",
         description=(
-            "Build the MuJoCo waiter scene for OBJECT, drive the Panda with CONTROLLER to a few "
+            "Build the MuJoCo waiter scene for OBJECT, drive the robot (--robot) with CONTROLLER to a few "
             "random goals in the lockstep simulator (1 kHz physics, 50 Hz MPC), print a line per "
             "goal (reached, slip, time, max tilt, max speed) and write a PNG of the run."
         ),
@@ -25,6 +27,7 @@ def register(sub: Any) -> None:
     p.add_argument("--tracking", choices=("computed_torque", "franka_pid"), default=None,
                    help="how the simulated arm tracks the trajectory (default: config/sim.yaml)")
     p.add_argument("--plot", type=Path, default=Path("out/sim.png"), help="PNG of the run")
+    add_robot_argument(p)
     p.set_defaults(func=run)
 
 
@@ -39,17 +42,19 @@ def run(args: argparse.Namespace) -> int:
     from cvmpc_ros.evaluation.plots import plot_episodes
     from cvmpc_ros.evaluation.runner import EvalConfig, episode_goals
     from cvmpc_ros.objects import load_object
+    from cvmpc_ros.robot.model import build_robot_model
     from sim_bridge.simulator import Simulator
 
     if args.goals < 1:
         raise InputError("--goals must be >= 1")
     torch.set_num_threads(1)
     obj = load_object(args.object)
-    ctrl = make_controller(args.controller, obj)
-    sim = Simulator(obj, tracking=args.tracking)
+    robot = build_robot_model(args.robot)
+    ctrl = make_controller(args.controller, obj, panda=robot)
+    sim = Simulator(obj, robot=robot.config, tracking=args.tracking)
     goals = episode_goals(EvalConfig(controller=args.controller, object=args.object, episodes=args.goals,
-                                     seed=args.seed, start=args.start))
-    print(f"waiter simulation: {obj.name} ({obj.shape} {obj.size} m, {obj.mass} kg, mu {obj.mu}) "
+                                     seed=args.seed, start=args.start, robot=str(args.robot)))
+    print(f"waiter simulation ({robot.config.name}): {obj.name} ({obj.shape} {obj.size} m, {obj.mass} kg, mu {obj.mu}) "
           f"carried by '{args.controller}' (N={ctrl.spec.mppi.num_particles}, H={ctrl.spec.mppi.horizon}) "
           f"from the '{args.start}' start; MuJoCo at 1 kHz, MPC at {1 / ctrl.dt:.0f} Hz (lockstep)")
     print(f"{'goal [m]':<22} {'result':<8} {'slip[mm]':>8} {'time[s]':>7} {'tilt[deg]':>9} "

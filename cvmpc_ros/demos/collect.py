@@ -32,6 +32,7 @@ class CollectConfig:
     workers: int = 1
     prefix: str = "episode"
     tracking: str | None = None  #: the simulated arm's joint tracking (None: config/sim.yaml's)
+    robot: str = "panda"  #: robot profile: a name of config/robots/ or a YAML path
 
 
 @dataclass(frozen=True)
@@ -52,12 +53,14 @@ def _init(cfg: CollectConfig) -> None:
     import torch
 
     from cvmpc_ros.objects import load_object
+    from cvmpc_ros.robot.model import build_robot_model
     from sim_bridge.simulator import Simulator
 
     torch.set_num_threads(1)
     _W["cfg"] = cfg
     _W["obj"] = load_object(cfg.object)
-    _W["sim"] = Simulator(_W["obj"], tracking=cfg.tracking)  # type: ignore[arg-type]
+    _W["robot"] = robot = build_robot_model(cfg.robot)
+    _W["sim"] = Simulator(_W["obj"], robot=robot.config, tracking=cfg.tracking)  # type: ignore[arg-type]
     _W["ctrl"] = {}
 
 
@@ -72,14 +75,14 @@ def _episode(job: tuple[int, list[float], float]) -> CollectedEpisode:
     cfg: CollectConfig = _W["cfg"]  # type: ignore[assignment]
     cache: dict[float, object] = _W["ctrl"]  # type: ignore[assignment]
     if mu not in cache:
-        cache[mu] = make_controller(cfg.controller, _W["obj"], mu=mu)  # type: ignore[arg-type]
+        cache[mu] = make_controller(cfg.controller, _W["obj"], mu=mu, panda=_W["robot"])  # type: ignore[arg-type]
     ctrl = cache[mu]
     names = list(ctrl.panda.config.joint_names)  # type: ignore[attr-defined]
     dt = ctrl.dt  # type: ignore[attr-defined]
     base = i * 1000 * 10**9
     path = cfg.output_dir / f"{cfg.prefix}_{i:04d}.mcap"
     meta = {"object": cfg.object, "seed": str(cfg.seed), "start": cfg.start, "goal": str(goal),
-            "source": "sim", "controller": cfg.controller, "mu_nominal": str(mu)}
+            "source": "sim", "controller": cfg.controller, "mu_nominal": str(mu), "robot": cfg.robot}
     n = 0
     with BagWriter(path, episode=meta, flush_period=5.0) as w:
 
@@ -126,7 +129,7 @@ def plan(cfg: CollectConfig) -> list[tuple[int, list[float], float]]:
     from cvmpc_ros.objects import load_object
 
     goals = episode_goals(EvalConfig(controller=cfg.controller, object=cfg.object, episodes=cfg.episodes,
-                                     seed=cfg.seed, start=cfg.start))
+                                     seed=cfg.seed, start=cfg.start, robot=cfg.robot))
     mu0 = cfg.mu if cfg.mu is not None else load_object(cfg.object).mu
     rng = np.random.default_rng([cfg.seed, 7])
     mus = rng.uniform(mu0, cfg.mu_max, cfg.episodes) if cfg.mu_max is not None else np.full(cfg.episodes, mu0)

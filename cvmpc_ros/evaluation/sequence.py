@@ -25,17 +25,18 @@ if TYPE_CHECKING:
     from sim_bridge.simulator import Simulator
 
 
-def sequence_goals(n: int, seed: int, start: str = "center") -> list[np.ndarray]:
+def sequence_goals(n: int, seed: int, start: str = "center", robot: str = "panda") -> list[np.ndarray]:
     """``n`` goals uniform in the workspace box from ``seed`` alone, the first at least the box's
-    ``min_distance`` from the tray at ``start``, each next one that far from the goal before it
-    (where the tray starts from). Goal ``i`` differs from ``cvmpc eval``'s (all drawn from the start)."""
+    ``min_distance`` from the tray at ``start`` (of the profile ``robot``), each next one that far
+    from the goal before it (where the tray starts from). Goal ``i`` differs from ``cvmpc eval``'s
+    (all drawn from the start)."""
     import torch
 
     from cvmpc_ros.control.workspace import load_workspace
     from cvmpc_ros.robot.kinematics import TrayKinematics
-    from cvmpc_ros.robot.model import build_panda_model
+    from cvmpc_ros.robot.model import build_robot_model
 
-    panda = build_panda_model()
+    panda = build_robot_model(robot)
     q0 = torch.tensor(panda.config.home_q(start))
     prev = TrayKinematics(panda, dtype=torch.float64).pose(q0)[0].numpy()
     ws = load_workspace()
