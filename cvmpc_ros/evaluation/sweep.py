@@ -340,11 +340,11 @@ def cells(spec: SweepSpec) -> list[Cell]:
         out.append(Cell(name=cell_name(values), values=values, eval=ev, collect=tuple(collect), label=label,
                         train=train))
     seen: dict[str, Cell] = {}
-    for c in out:
-        if c.name in seen:
-            raise ConfigError(f"two cells share the name '{c.name}' (values {dict(seen[c.name].values)} and "
-                              f"{dict(c.values)})", path=spec.path, field="grid")
-        seen[c.name] = c
+    for cell in out:
+        if cell.name in seen:
+            raise ConfigError(f"two cells share the name '{cell.name}' (values {dict(seen[cell.name].values)} and "
+                              f"{dict(cell.values)})", path=spec.path, field="grid")
+        seen[cell.name] = cell
     _check_names(spec, out)
     return out
 
@@ -366,26 +366,24 @@ def _check_names(spec: SweepSpec, cs: Sequence[Cell]) -> None:
 
     done: set[str] = set()
 
-    def check(what: str, field: str, fn: Callable[[], Any]) -> None:
+    def check(field: str, fn: Callable[..., Any], *args: Any, **kw: Any) -> None:
+        what = f"{fn.__name__}:{args}:{sorted(kw.items())}"
         if what in done:
             return
         try:
-            fn()
+            fn(*args, **kw)
         except CvmpcError as exc:
             raise ConfigError(str(exc), path=spec.path, field=field) from exc
         done.add(what)
 
     for c in cs:
         ev = c.eval
-        check(f"object:{ev.get('object', 'cube')}", "eval.object", lambda ev=ev: load_object(ev.get("object", "cube")))
-        over = {k: ev.get(k) for k in ("mu", "lam", "members", "weight")}
-        check(f"controller:{ev['controller']}:{over}", "eval.controller",
-              lambda ev=ev, over=over: load_controller_spec(ev["controller"], model=ev.get("model"), **over))
+        check("eval.object", load_object, ev.get("object", "cube"))
+        check("eval.controller", load_controller_spec, ev["controller"], model=ev.get("model"),
+              **{k: ev.get(k) for k in ("mu", "lam", "members", "weight")})
         for co in c.collect:
-            check(f"object:{co.get('object', 'cube')}", "collect.object",
-                  lambda co=co: load_object(co.get("object", "cube")))
-            check(f"controller:{co.get('controller', 'mpc-friction')}", "collect.controller",
-                  lambda co=co: load_controller_spec(co.get("controller", "mpc-friction"), mu=co.get("mu")))
+            check("collect.object", load_object, co.get("object", "cube"))
+            check("collect.controller", load_controller_spec, co.get("controller", "mpc-friction"), mu=co.get("mu"))
 
 
 # --- models --------------------------------------------------------------------------------------
