@@ -3,7 +3,8 @@
 # Everything is timed by the robot's clock (the /joint_states stamps): beside sim_bridge no
 # use_sim_time is needed (it only aligns this node's log times with the simulation). The MPC, cost,
 # safety, rolling-trajectory and braking settings come from config/controllers/<controller>.yaml,
-# the robot from config/panda.yaml and the goal workspace box from config/workspace.yaml.
+# the robot from config/robots/<robot>.yaml (node parameter robot, default panda) and the goal
+# workspace box from config/workspace.yaml.
 controller:
   ros__parameters:
     controller: mpc-friction        # a name of config/controllers/ (mpc-friction | mpc-biased |

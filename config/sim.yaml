@@ -22,7 +22,7 @@ physics:
 joint_controller:
   # Inverse dynamics (MuJoCo's own mass matrix and bias forces) plus a PD loop written in
   # acceleration units: tau = M (ddq_des + kp (q_des - q) + kd (dq_des - dq)) + bias, clipped
-  # to the torque limits of config/panda.yaml. Gains per joint j1..j7.
+  # to the torque limits of the robot profile (config/robots/). Gains per joint j1..j7.
   kp: [10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0, 10000.0]  #: [1/s^2] (omega_n = 100 rad/s)
   kd: [200.0, 200.0, 200.0, 200.0, 200.0, 200.0, 200.0]               #: [1/s] (critically damped)
 

@@ -8,7 +8,7 @@ mass matrix M(q), bias forces c(q, dq) (Coriolis, centrifugal, gravity) and pass
 
 i.e. inverse-dynamics feed-forward of the target acceleration plus a PD loop whose gains are in
 acceleration units (so one pair of gains gives the same closed-loop bandwidth on every joint),
-clipped to the torque limits of ``config/panda.yaml``. The object on the tray is not part of the
+clipped to the torque limits of the robot profile (``config/robots/``). The object on the tray is not part of the
 controller's model: its contact force is a disturbance the PD loop rejects, as on the real robot.
 """
 

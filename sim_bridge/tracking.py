@@ -11,7 +11,7 @@ and ``.saturated``):
   compensation that libfranka's torque interface adds on the robot: the gravity torque of the
   robot's own bodies, the tray included (it is the configured end-effector payload). The object
   on the tray is not compensated — its weight and contact forces are a disturbance, as on the
-  real arm. The sum is clipped to the torque limits of ``config/panda.yaml``.
+  real arm. The sum is clipped to the torque limits of the robot profile (``config/robots/``).
 
 The gravity torque is MuJoCo's recursive Newton-Euler (``mj_rne``, no acceleration term) run
 with the joint velocities *and* the body velocities ``data.cvel`` zeroed (``mj_rne`` reads both),
