@@ -176,7 +176,10 @@ def _run_node(ros_argv: list[str]) -> int:
 
         def _answer(self, result: tuple[bool, str], response: Trigger.Response) -> Trigger.Response:
             response.success, response.message = result
-            (self.get_logger().info if result[0] else self.get_logger().warning)(response.message)
+            if result[0]:  # rclpy: one severity per call site
+                self.get_logger().info(response.message)
+            else:
+                self.get_logger().warning(response.message)
             return response
 
         def on_object_placed(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
