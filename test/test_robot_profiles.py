@@ -331,3 +331,34 @@ def test_robot_config_alias() -> None:
 
     assert PandaConfig is RobotConfig and PandaModel is RobotModel
     assert load_panda_config() == load_robot_config("panda") and build_panda_model().config.name == "panda"
+
+
+# ------------------------------------------------------------------------------- controller node
+@pytest.mark.ros
+def test_controller_node_builds_the_profile_and_its_robot_description(tmp_path: Path,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    """The controller node's robot / robot_description parameters (a params file, as a launch file
+    passes franka_ros2's robot_description): FR3 joint names, the FR3 limits in its safety filter."""
+    import rclpy
+    from ros_helpers import domain_id
+
+    from cvmpc_ros.nodes.controller_node import ControllerNode, _destroy_reader
+
+    params = tmp_path / "controller.yaml"
+    params.write_text(yaml.safe_dump({"controller": {"ros__parameters": {
+        "robot": "fr3", "robot_description": _description(), "motion_bounds": False}}}))
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(domain_id()))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    rclpy.init(args=["controller", "--ros-args", "--params-file", str(params)])
+    try:
+        node = ControllerNode()
+        try:
+            assert node.names == [f"fr3_joint{i}" for i in range(1, 8)]
+            assert node.ctl.panda.config.urdf_label == "robot_description"
+            assert node.ctl.safety.position_velocity is not None
+            np.testing.assert_allclose(node.ctl.panda.q_upper, node.ctl.panda.config.limits.position_upper)
+        finally:
+            _destroy_reader(node)
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
