@@ -55,6 +55,7 @@ def untimed(path: Path) -> str:
     ({"eval": {"controller": "no-such-controller"}}, "eval.controller", "unknown controller"),
     ({"eval": {"controller": "mpc-goal", "object": "no_such_object"}}, "eval.object", "unknown object"),
     ({"eval": {"controller": "mpc-goal", "lam": 2.0}}, "eval.controller", "no value ensemble"),
+    ({"eval": {"controller": "mpc-goal", "robot": "no_such_robot"}}, "eval.robot", "unknown robot"),
     ({"eval": {"object": "cube"}}, "eval.controller", "missing required"),
     ({"eval": {"controller": "cvmpc"}, "train": {"obs": "rot"}}, "train", "needs a collect section"),
     ({"eval": {"controller": "cvmpc"}, "collect": {"episodes": 1}, "train": {"obs": "nose"}}, "train.obs",
@@ -166,6 +167,11 @@ def test_resume_runs_only_the_missing_cells(serial_sweep: tuple[Path, Path], tmp
     # a cell made with other settings is not taken for this one
     with pytest.raises(InputError, match="other settings"):
         count_episodes(spec=load_sweep_spec(spec), out=part, episodes=1)
+    # a cell written before a setting existed ran with its default: still this cell
+    d = json.loads((part / "seed=4.json").read_text())
+    del d["sweep"]["config"]["robot"]
+    (part / "seed=4.json").write_text(json.dumps(d))
+    assert count_episodes(spec=load_sweep_spec(spec), out=part) == ([], 0)
 
 
 def test_ray_gives_the_pool_results(serial_sweep: tuple[Path, Path], tmp_path: Path) -> None:

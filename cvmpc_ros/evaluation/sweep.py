@@ -73,7 +73,7 @@ TRAIN_KEYS: dict[str, Any] = {"obs": str, "ensemble": int, "epochs": int, "gamma
 _UNHASHED_TRAIN = frozenset({"threads"})
 LABEL_KEYS: dict[str, Any] = {"source": str, "c_friction": float}
 #: keys whose string values are files: a relative path (with a '/' or a .yaml suffix) is relative to the spec
-_PATH_KEYS = frozenset({"controller", "object", "model", "config"})
+_PATH_KEYS = frozenset({"controller", "object", "model", "config", "robot"})
 _LOWER = {"episodes": ("ge", 1), "time_limit": ("gt", 0.0), "lam": ("gt", 0.0), "members": ("ge", 0),
           "weight": ("gt", 0.0), "mu": ("gt", 0.0), "mu_max": ("gt", 0.0), "seed": ("ge", 0),
           "ensemble": ("ge", 1), "epochs": ("ge", 1), "batch_size": ("ge", 1), "lr": ("gt", 0.0),
@@ -379,6 +379,10 @@ def _check_names(spec: SweepSpec, cs: Sequence[Cell]) -> None:
     for c in cs:
         ev = c.eval
         check("eval.object", load_object, ev.get("object", "cube"))
+        if ev.get("robot") is not None:
+            from cvmpc_ros.robot.config import load_robot_config
+
+            check("eval.robot", load_robot_config, ev["robot"])
         check("eval.controller", load_controller_spec, ev["controller"], model=ev.get("model"),
               **{k: ev.get(k) for k in ("mu", "lam", "members", "weight")})
         for co in c.collect:
@@ -666,6 +670,10 @@ def _check_same(path: Path, summary: Mapping[str, Any], cfg: EvalConfig | None, 
                 if k not in ("model", "controller")}
         have = {k: v for k, v in have.items() if k in want}
     want = json.loads(json.dumps(want))
+    # a setting added to EvalConfig after the cell was written: the cell ran with its default
+    defaults = json.loads(json.dumps({f.name: f.default for f in dataclasses.fields(EvalConfig)
+                                      if f.default is not dataclasses.MISSING}))
+    have = {**{k: defaults[k] for k in want if k not in have and k in defaults}, **have}
     if have != want:
         diff = sorted(k for k in set(want) | set(have) if want.get(k) != have.get(k))
         raise InputError(f"{path} was made with other settings ({', '.join(diff)}); delete it or choose "
