@@ -356,7 +356,8 @@ def test_controller_node_builds_the_profile_and_its_robot_description(tmp_path: 
             assert node.names == [f"fr3_joint{i}" for i in range(1, 8)]
             assert node.ctl.panda.config.urdf_label == "robot_description"
             assert node.ctl.safety.position_velocity is not None
-            np.testing.assert_allclose(node.ctl.panda.q_upper, node.ctl.panda.config.limits.position_upper)
+            upper = node.ctl.panda.config.limits.position_upper
+            assert upper is not None and np.allclose(node.ctl.panda.q_upper, upper)
         finally:
             _destroy_reader(node)
             node.destroy_node()
