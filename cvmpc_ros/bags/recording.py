@@ -50,6 +50,20 @@ SOURCES = ("sim", "operator")
 SIM_PREFIX = "/sim/"
 
 
+def split_type(type_name: str) -> tuple[str, str, str]:
+    """(package, kind, name) of a type name 'pkg/msg/Name' (or 'pkg/Name': kind 'msg').
+
+    Raises:
+        InputError: not two or three parts.
+    """
+    parts = type_name.strip().split("/")
+    if len(parts) == 2:
+        return parts[0], "msg", parts[1]
+    if len(parts) == 3:
+        return parts[0], parts[1], parts[2]
+    raise InputError(f"message type must be 'pkg/msg/Name', got '{type_name}'")
+
+
 def normalize_type(type_name: str) -> str:
     """'pkg/Name' -> 'pkg/msg/Name' (bags store the three-part form)."""
     parts = type_name.strip().split("/")
@@ -133,6 +147,16 @@ def episode_metadata(values: dict[str, Any]) -> dict[str, str]:
     meta = {k: metadata_text(v) for k, v in values.items() if v is not None and metadata_text(v)}
     meta.setdefault("source", "recorder")
     return meta
+
+
+class RawSink:
+    """A raw-subscription callback that knows its topic (set once subscribed) and type."""
+
+    def __init__(self, write: Callable[[str, str, bytes], None], typ: str) -> None:
+        self.write, self.typ, self.topic = write, typ, ""
+
+    def __call__(self, data: bytes) -> None:
+        self.write(self.topic, self.typ, data)
 
 
 @dataclass(frozen=True)

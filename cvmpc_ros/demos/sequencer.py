@@ -188,6 +188,12 @@ class Sequencer:
         if self.monitor is not None:
             self.monitor.on_controller(status, reason)
 
+    def on_diagnostics(self, name: str, values: dict[str, str]) -> None:
+        """One status of ``/diagnostics``: the controller's (``... waiter controller``) status and reason."""
+        if "status" in values and name.endswith("waiter controller"):
+            why = values.get("last_rejection" if values["status"] == "rejected-goal" else "reason", "")
+            self.on_controller(values["status"], why)
+
     def on_object_placed(self) -> tuple[bool, str]:
         """The operator's ``~/object_placed``: (success, message)."""
         if self.phase != "placing":
@@ -207,6 +213,14 @@ class Sequencer:
         return True, f"slip marked: episode {self.index + 1}/{self.cfg.episodes} ends"
 
     # ------------------------------------------------------------ episodes
+    def goals(self) -> list[np.ndarray]:
+        """The goals of ``cvmpc eval`` / ``cvmpc collect`` with the same seed and start."""
+        from cvmpc_ros.evaluation.runner import EvalConfig, episode_goals
+
+        c = self.cfg
+        return episode_goals(EvalConfig(controller=c.controller, object=c.object, episodes=c.episodes, seed=c.seed,
+                                        start=c.start))
+
     def run(self, goals: list[np.ndarray]) -> dict[str, int]:
         """Every episode; the count of each outcome."""
         outcomes: dict[str, int] = {}

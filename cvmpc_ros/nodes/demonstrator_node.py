@@ -4,15 +4,12 @@ The demonstrator of the paper is the friction-constrained MPC; on the graph it i
 ``controller`` node with ``controller:=mpc-friction`` (driving the robot to ``/goal_pose``) plus
 this node, which only *sequences* episodes and never runs the MPC itself.
 
-``source:=sim`` (default): per episode it resets the simulator (``/sim_bridge/reset``) and judges
-the outcome from the ground truth (``/sim/tray_pose``, ``/sim/slip``). ``source:=operator`` (the
-real robot, no simulator, no ``/sim/*``): it homes the arm through the controller, waits for the
-operator's ``~/object_placed``, judges reaching by forward kinematics of ``/joint_states`` (the
-``robot`` profile) and takes a slip only from the operator's ``~/mark_slip`` (``cvmpc mark-slip``).
-The steps are those of :class:`cvmpc_ros.demos.sequencer.Sequencer` (ROS-free, fake-clock tests);
-this module declares the parameters, wires topics and services and converts messages. Goals are
-those of ``cvmpc eval``/``cvmpc collect`` with the same ``seed`` and ``start``. The node exits
-after the last episode (0; 1 when a required service is missing or fails, or homing fails). A graph::
+``source:=sim`` (default) resets the simulator per episode and judges the outcome from its ground
+truth (``/sim/*``); ``source:=operator`` (the real robot) homes the arm through the controller,
+waits for the operator's ``~/object_placed``, judges reaching by forward kinematics of
+``/joint_states`` and takes a slip only from the operator's ``~/mark_slip`` (``cvmpc mark-slip``).
+The steps are :class:`cvmpc_ros.demos.sequencer.Sequencer`'s (ROS-free); this module declares the
+parameters, wires topics and services and converts messages. A graph (``--help``: the interfaces)::
 
     sim_bridge   --ros-args -p object:=cube -p sync:=true
     controller   --ros-args -p controller:=mpc-friction -p object:=cube -p sync:=true
@@ -108,6 +105,7 @@ def _run_node(ros_argv: list[str]) -> int:
     class Demonstrator(Node):
         def __init__(self) -> None:
             super().__init__("demonstrator")
+            self.monotonic, self.info, self.warning = time.monotonic, self.get_logger().info, self.get_logger().warning
 
             def p(name: str, default: Any) -> Any:
                 desc = ParameterDescriptor(description=f"see demonstrator --help ({name})")
@@ -169,10 +167,7 @@ def _run_node(ros_argv: list[str]) -> int:
 
         def on_diagnostics(self, msg: DiagnosticArray) -> None:
             for st in msg.status:
-                values = {kv.key: kv.value for kv in st.values}
-                if "status" in values and str(st.name).endswith("waiter controller"):
-                    why = values.get("last_rejection" if values["status"] == "rejected-goal" else "reason", "")
-                    self.seq.on_controller(values["status"], why)
+                self.seq.on_diagnostics(str(st.name), {kv.key: kv.value for kv in st.values})
 
         def _answer(self, result: tuple[bool, str], response: Trigger.Response) -> Trigger.Response:
             response.success, response.message = result
@@ -189,15 +184,6 @@ def _run_node(ros_argv: list[str]) -> int:
             return self._answer(self.seq.on_mark_slip(), response)
 
         # ------------------------------------------------------------ the port (DemoPort)
-        def monotonic(self) -> float:
-            return time.monotonic()
-
-        def info(self, text: str) -> None:
-            self.get_logger().info(text)
-
-        def warning(self, text: str) -> None:
-            self.get_logger().warning(text)
-
         def spin_until(self, cond: Callable[[], bool], timeout: float) -> bool:
             return self.calls.spin_until(cond, timeout)
 
@@ -226,11 +212,7 @@ def _run_node(ros_argv: list[str]) -> int:
                 self.cli_enable = None
 
         def run(self) -> int:
-            from cvmpc_ros.evaluation.runner import EvalConfig, episode_goals
-
-            c = self.cfg
-            goals = episode_goals(EvalConfig(controller=c.controller, object=c.object, episodes=c.episodes,
-                                             seed=c.seed, start=c.start))
+            goals = self.seq.goals()
             self.wait_for_services()
             self.seq.run(goals)
             return 0
@@ -253,12 +235,7 @@ def _run_node(ros_argv: list[str]) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point (``ros2 run cvmpc_ros demonstrator``).
-
-    Args:
-        argv: command-line arguments without the program name (default ``sys.argv[1:]``),
-            ROS arguments (``--ros-args ...``) included.
-    """
+    """Entry point (``ros2 run cvmpc_ros demonstrator``); ``argv`` without the program name."""
     argv = list(sys.argv[1:] if argv is None else argv)
     _parse_args(argv)  # --help exits here, before rclpy.init
     return _run_node(["demonstrator", *argv])

@@ -7,19 +7,11 @@ bag of the open episode. A message's log time is its receive time on the node cl
 time with ``use_sim_time:=true``, else the system clock). Messages that arrive while no episode
 is open are dropped (counted in the log).
 
-Episodes are opened and closed through services (or ``auto_start`` opens the first at startup):
-
-* ``~/start_episode`` (std_srvs/Trigger): opens a new bag and writes an ``episode_start`` event;
-  the response message is the bag path. An episode still open is closed first.
-* ``~/stop_episode`` (Trigger): writes an ``episode_stop`` event and closes the bag; the response
-  message is the bag path and its message count.
-* ``~/mark_slip`` (Trigger): the operator's slip label — an ``slip`` event stamped with the node
-  clock's now(); the response message says the stamp. Fails when no episode is open.
-
-Events are std_msgs/Header on ``/recorder/events`` (``stamp``: when, ``frame_id``: the kind, see
-:mod:`cvmpc_ros.bags.format`): they are written straight into the bag and also published on that
-topic so other tools see them. The recorder does not subscribe ``/recorder/events`` itself: the
-bag's events are this recorder's.
+Episodes are opened and closed through ``~/start_episode`` / ``~/stop_episode`` (std_srvs/Trigger;
+or ``auto_start`` opens the first at startup); ``~/mark_slip`` is the operator's slip label, a
+``slip`` event stamped with the node clock's now(). Events are std_msgs/Header on
+``/recorder/events`` (``stamp``: when, ``frame_id``: the kind, :mod:`cvmpc_ros.bags.format`),
+written straight into the bag and also published (the recorder does not subscribe them itself).
 
 Bag names, metadata and crash safety (chunks fsync'ed every ``flush_period``; ``cvmpc bag
 recover``) are those of :mod:`cvmpc_ros.bags.recording`, which holds the logic of this node;
@@ -37,20 +29,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from cvmpc_ros.bags import recording as R
 from cvmpc_ros.bags.format import EVENT_SLIP, EVENT_START, EVENT_STOP, EVENT_TOPIC, TOPICS
-from cvmpc_ros.bags.recording import (
-    METADATA_FIELDS,
-    EpisodeRecorder,
-    RecorderConfig,
-    default_topics,
-    episode_metadata,
-    recorded_topics,
-    stamp_text,
-)
 from cvmpc_ros.nodes.runtime import spin_node
 
 HELP = f"""\
@@ -92,16 +76,9 @@ def message_class(type_name: str) -> Any:
     """
     from cvmpc_ros.errors import InputError
 
-    parts = type_name.strip().split("/")
-    if len(parts) == 2:
-        pkg, kind, name = parts[0], "msg", parts[1]
-    elif len(parts) == 3:
-        pkg, kind, name = parts
-    else:
-        raise InputError(f"message type must be 'pkg/msg/Name', got '{type_name}'")
+    pkg, kind, name = R.split_type(type_name)
     try:
-        module = importlib.import_module(f"{pkg}.{kind}")
-        return getattr(module, name)
+        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
     except (ImportError, AttributeError) as exc:
         raise InputError(f"unknown message type '{type_name}' ({exc})") from exc
 
@@ -124,16 +101,6 @@ def recording_qos(reliability: str) -> Any:
                           field="reliability")
     policy = ReliabilityPolicy.RELIABLE if reliability == "reliable" else ReliabilityPolicy.BEST_EFFORT
     return QoSProfile(depth=100, reliability=policy)
-
-
-class _Sink:
-    """A raw-subscription callback that knows its topic and type."""
-
-    def __init__(self, write: Callable[[str, str, bytes], None], typ: str) -> None:
-        self.write, self.typ, self.topic = write, typ, ""
-
-    def __call__(self, data: bytes) -> None:
-        self.write(self.topic, self.typ, data)
 
 
 def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
@@ -163,25 +130,25 @@ def _run_node(ros_argv: list[str]) -> int:
             def p(name: str, default: Any, text: str, **kw: Any) -> Any:
                 return self.declare_parameter(name, default, ParameterDescriptor(description=text, **kw)).value
 
-            cfg = RecorderConfig(
+            cfg = R.RecorderConfig(
                 output_dir=Path(str(p("output_dir", "bags", "directory of the bags"))),
                 prefix=str(p("prefix", "episode", "bag file name prefix")),
                 flush_period=float(p("flush_period", 0.5, "[s] wall time between chunk flushes (0.01..3600)")))
-            entries = list(p("topics", default_topics(), "topics to record ('NAME' or 'NAME:pkg/msg/Type')"))
+            entries = list(p("topics", R.default_topics(), "topics to record ('NAME' or 'NAME:pkg/msg/Type')"))
             source = str(p("source", "sim", "sim | operator (operator: /sim/* are not recorded)"))
             qos = recording_qos(str(p("reliability", "reliable", "subscription reliability: reliable | best_effort")))
             auto_start = bool(p("auto_start", False, "open an episode at startup"))
-            for f in METADATA_FIELDS:  # any type: seed:=7 is an int
+            for f in R.METADATA_FIELDS:  # any type: seed:=7 is an int
                 p(f"metadata.{f}", "", f"episode metadata '{f}' (stored as a string)", dynamic_typing=True)
 
-            self.rec = EpisodeRecorder(cfg, lambda: int(self.get_clock().now().nanoseconds))
+            self.rec = R.EpisodeRecorder(cfg, lambda: int(self.get_clock().now().nanoseconds))
             self.pub_events = self.create_publisher(Header, EVENT_TOPIC, event_qos)
-            wanted, dropped = recorded_topics(entries, source)
+            wanted, dropped = R.recorded_topics(entries, source)
             if dropped:
                 self.get_logger().info(f"source operator: not recording {', '.join(dropped)} (simulator only)")
             self.topics: list[tuple[str, str]] = []
             for topic, typ in wanted:
-                sink = _Sink(self.rec.write, typ)
+                sink = R.RawSink(self.rec.write, typ)
                 sub = self.create_subscription(message_class(typ), topic, sink, qos, raw=True)
                 sink.topic = sub.topic_name  # the resolved name (namespaces, remapping) names the channel
                 self.topics.append((sink.topic, typ))
@@ -205,7 +172,7 @@ def _run_node(ros_argv: list[str]) -> int:
             if self.rec.open:
                 self.get_logger().warning(f"start_episode: closing the open episode {self.rec.writer.path} first")
                 self.stop_episode()
-            meta = episode_metadata({f: self.get_parameter(f"metadata.{f}").value for f in METADATA_FIELDS})
+            meta = R.episode_metadata({f: self.get_parameter(f"metadata.{f}").value for f in R.METADATA_FIELDS})
             path = self.rec.start(meta)
             self.publish_event(self.rec.last_event_ns, EVENT_START)
             self.get_logger().info(f"episode started: {path}")
@@ -249,7 +216,7 @@ def _run_node(ros_argv: list[str]) -> int:
             ns = self.rec.mark_slip()
             self.publish_event(ns, EVENT_SLIP)
             response.success = True
-            response.message = f"slip marked at {stamp_text(ns)} s ({ns} ns) in {self.rec.writer.path}"
+            response.message = f"slip marked at {R.stamp_text(ns)} s ({ns} ns) in {self.rec.writer.path}"
             self.get_logger().info(response.message)
             return response
 
