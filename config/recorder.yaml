@@ -14,6 +14,7 @@ recorder:
                                     #   (kill -9) loses at most about this much
     auto_start: false               # open the first episode at startup
     reliability: reliable           # reliable | best_effort (also matches best-effort publishers)
+    source: sim                     # sim | operator (the real robot: the /sim/* below are not recorded)
     topics:                         # what to record: episode-bag topics (types from
       - /joint_states               #   cvmpc_ros/bags/format.py) or 'NAME:pkg/msg/Type'
       - /joint_command

@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from cvmpc_ros.bags.recording import recorded_topics
 from cvmpc_ros.demos.monitor import REACHED, SLIP, TIMEOUT, EpisodeMonitor
 from cvmpc_ros.demos.sequencer import DemoAbort, DemonstratorConfig, Sequencer
 from cvmpc_ros.errors import ConfigError, InputError
@@ -152,6 +153,21 @@ def test_config_checks_and_parameters() -> None:
     assert DemonstratorConfig(wall_time_limit=7.0).wall_limit == 7.0
 
 
+def test_params_files_name_every_parameter() -> None:
+    """config/demonstrator.yaml and config/recorder.yaml: the keys the nodes declare, nothing else."""
+    import yaml
+
+    from cvmpc_ros.paths import config_dir
+
+    demo = yaml.safe_load((config_dir() / "demonstrator.yaml").read_text())["demonstrator"]["ros__parameters"]
+    fields = set(DemonstratorConfig.__dataclass_fields__) - {"home_position"}  # commented out: unset by default
+    assert set(demo) == fields | {"reset_service", "recorder", "controller_enable"}
+    DemonstratorConfig(**{k: v for k, v in demo.items() if k in fields})  # valid values
+    rec = yaml.safe_load((config_dir() / "recorder.yaml").read_text())["recorder"]["ros__parameters"]
+    assert rec["source"] == "sim" and recorded_topics(rec["topics"], "operator")[1] == [
+        "/sim/tray_pose", "/sim/object_pose", "/sim/slip"]
+
+
 # ---------------------------------------------------------------- monitor
 def test_monitor_measured_speed_and_operator_marks() -> None:
     m = EpisodeMonitor(GOAL, settle_steps=3, time_limit=1.0)
@@ -187,6 +203,7 @@ def test_tray_judge_and_home_position() -> None:
         home_position(model, "center", [0.4, 0.1])
     with pytest.raises(ConfigError, match="unknown start"):
         home_position(model, "nowhere")
+    np.testing.assert_allclose(home_position(build_robot_model("fr3"), "center"), [0.5, 0.0, 0.45], atol=1e-4)
     judge = TrayJudge(model, period=0.02)
     dq = np.zeros(7)
     dq[0] = 0.3  # base joint: the tray turns about z at 0.3 rad/s, 0.5 m out

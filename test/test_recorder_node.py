@@ -33,9 +33,11 @@ def test_help_exits_zero(name: str) -> None:
     r = subprocess.run([*node_command(name), "--help"], capture_output=True, text=True, timeout=60, cwd=REPO)
     assert r.returncode == 0, r.stderr
     assert "usage:" in r.stdout
-    words = {"recorder": ("~/start_episode", "~/mark_slip", "output_dir", "flush_period", "/joint_states"),
+    words = {"recorder": ("~/start_episode", "~/mark_slip", "output_dir", "flush_period", "/joint_states",
+                          "source:=operator"),
              "replay": ("--rate", "--topics", "--loop"),
-             "demonstrator": ("episodes", "goal_tolerance", "/recorder/start_episode", "mpc-friction")}[name]
+             "demonstrator": ("episodes", "goal_tolerance", "/recorder/start_episode", "mpc-friction", "source",
+                              "~/object_placed", "~/mark_slip", "home_position", "/joint_states", "robot")}[name]
     for w in words:
         assert w in r.stdout, w
 
