@@ -169,7 +169,7 @@ def _run_node(ros_argv: list[str]) -> int:
                 self.pub_events.publish(msg)
 
         def start_episode(self) -> Path:
-            if self.rec.open:
+            if self.rec.writer is not None:
                 self.get_logger().warning(f"start_episode: closing the open episode {self.rec.writer.path} first")
                 self.stop_episode()
             meta = R.episode_metadata({f: self.get_parameter(f"metadata.{f}").value for f in R.METADATA_FIELDS})
