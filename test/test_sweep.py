@@ -188,6 +188,30 @@ def test_ray_gives_the_pool_results(serial_sweep: tuple[Path, Path], tmp_path: P
         assert untimed(ray_out / name) == untimed(pool / name) == untimed(out / name)
 
 
+def test_ray_cluster_address(serial_sweep: tuple[Path, Path], tmp_path: Path) -> None:
+    """--ray ADDRESS: the episodes run on an existing cluster (a head node started here, apart from
+    this process), which the sweep connects to and leaves running."""
+    from ray.cluster_utils import Cluster
+
+    spec, out = serial_sweep
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 2, "include_dashboard": False})
+    try:
+        ran, n = count_episodes(spec=load_sweep_spec(spec), out=tmp_path / "c", ray_address=cluster.address)
+        assert ran == ["seed=3", "seed=4"] and n == 4
+        import ray
+
+        assert not ray.is_initialized()  # disconnected again, the cluster left running:
+        ray.init(address=cluster.address, log_to_driver=False)
+        try:
+            assert ray.cluster_resources().get("CPU") == 2 and all(nd["Alive"] for nd in ray.nodes())
+        finally:
+            ray.shutdown()
+    finally:
+        cluster.shutdown()
+    for name in ("seed=3.json", "seed=4.json"):
+        assert untimed(tmp_path / "c" / name) == untimed(out / name)
+
+
 def test_cli_summary_and_plot(serial_sweep: tuple[Path, Path], tmp_path: Path,
                               capsys: pytest.CaptureFixture[str]) -> None:
     spec, out = serial_sweep

@@ -39,6 +39,7 @@ from cvmpc_ros.evaluation.sweep import (
     cells,
     load_sweep_spec,
     run_sweep,
+    summary_table,
     write_json_atomic,
 )
 from cvmpc_ros.yamlio import load_yaml
@@ -259,6 +260,8 @@ def run_study(study: Study, *, docs: str | Path = "docs", work: str | Path = "ou
         res = run_sweep(spec, work / tag / sname, workers=workers, use_ray=use_ray, ray_address=ray_address,
                         cache=work / "_cache", on_episode=on_episode, on_cell=on_cell, log=log)
         results[sname] = [_cell_json(o) for o in res.outcomes]
+        for line in summary_table(res):
+            log(line)
         fig = docs / "study" / (f"{study.name}.png" if len(study.sweeps) == 1 else f"{study.name}-{sname}.png")
         plot_sweep(spec.keys, [(o.cell.values, cell_stats(o.summary), o.cell.name) for o in res.outcomes], fig,
                    f"{study.title} ({sname})" if len(study.sweeps) > 1 else study.title)
