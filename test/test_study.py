@@ -170,6 +170,7 @@ def test_tiny_study_runs_and_report_regenerates(tmp_path: Path, capsys: pytest.C
     assert "## Tiny study" in md and "**Paper (Fig. 0):** A beats B" in md and "| 95.0 |" in md
     assert f"`{d['command']}`" in md and "| mpc-goal | 2 |" in md and "(study/tiny.png)" in md
     assert "Paired on the same goals" in md
+    assert "## Not run yet" in md and "| `cvmpc study baselines` |" in md  # shipped studies without a JSON
     # the page comes from the JSONs alone
     (docs / "study.md").unlink()
     assert cvmpc(["study", "--report", "--docs", str(docs)]) == 0

@@ -382,14 +382,24 @@ def write_report(docs: str | Path = "docs") -> Path:
              "in its section; `cvmpc study all` runs them all). Success rates with 95 % Wilson intervals; "
              "α_max, ‖v‖_max as mean ± standard error over the successful episodes; the paper's numbers "
              "from its LaTeX source. Do not edit by hand.", ""]
-    if not files:
-        lines += ["No study has been run yet.", ""]
+    done = set()
     for f in files:
         try:
             d = json.loads(f.read_text())
             lines += study_markdown(d)
         except (ValueError, KeyError, TypeError) as exc:
             raise InputError(f"{f}: not a study JSON of cvmpc study ({exc})") from exc
+        done.add(d["name"])
+    pending = [n for n in study_names() if n not in done]
+    if pending:
+        lines += ["## Not run yet", "",
+                  "| study | paper | cells | episodes | command |", "|---|---|---|---|---|"]
+        for n in pending:
+            st = load_study(n)
+            cs = [c for _, spec in st.sweeps for c in cells(spec)]
+            lines.append(f"| {st.title} | {st.paper_source or '–'} | {len(cs)} | "
+                         f"{sum(int(c.eval.get('episodes', 60)) for c in cs)} | `{study_command(n, 1.0)}` |")
+        lines.append("")
     out = docs / "study.md"
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(".study.md.tmp")
