@@ -66,6 +66,35 @@ OWN_TERMS = {
 }
 
 
+def test_noise_basis_maps_unit_coordinates_to_tray_accelerations(panda) -> None:  # type: ignore[no-untyped-def]
+    """PandaRollout.noise_basis M: W J M = [A (A + lambda^2 I)^-1 | 0] with A = (W J)(W J)^T, W = diag(1, 1, 1,
+    rho, rho, rho), exactly, for Pinocchio's Jacobian J at a home pose and a random one (the first six
+    coordinates are tray accelerations up to the damping, the last is self-motion); at the home pose
+    J M is within 10 % of [diag(1, 1, 1, 1/rho, 1/rho, 1/rho) | 0], and M is well conditioned."""
+    import pinocchio as pin
+
+    ctrl = make_controller("mpc-friction", "cube", panda=panda, dtype=torch.float64)
+    rho = ctrl.spec.rollout.basis_radius
+    rng = np.random.default_rng(3)
+    poses = (panda.config.home_q("center"), rng.uniform(panda.q_lower + 0.3, panda.q_upper - 0.3))
+    for i, q in enumerate(poses):
+        st = RolloutState(q=torch.tensor(q), dq=torch.zeros(7, dtype=torch.float64),
+                          goal=torch.zeros(3, dtype=torch.float64))
+        M = ctrl.rollout.noise_basis(st).numpy()
+        data = panda.model.createData()
+        pin.computeJointJacobians(panda.model, data, q)
+        pin.updateFramePlacements(panda.model, data)
+        J = pin.getFrameJacobian(panda.model, data, panda.tray_frame_id, pin.LOCAL_WORLD_ALIGNED)
+        W = np.diag([1.0, 1.0, 1.0, rho, rho, rho])
+        A = (W @ J) @ (W @ J).T
+        lam = ctrl.spec.rollout.basis_damping
+        assert np.allclose(W @ J @ M[:, :6], A @ np.linalg.inv(A + lam**2 * np.eye(6)), atol=1e-9)
+        assert np.allclose(J @ M[:, 6], 0.0, atol=1e-9) and np.linalg.norm(M[:, 6]) == pytest.approx(1.0)
+        assert np.linalg.cond(M) < 100.0
+        if i == 0:  # the home pose, far from singular
+            assert np.allclose(J @ M[:, :6], np.linalg.inv(W), atol=0.1)
+
+
 def test_every_shipped_controller_builds_its_cost_terms(panda) -> None:  # type: ignore[no-untyped-def]
     """The terms each shipped controller actually builds (by their ``name``), with their weights."""
     assert controller_names() == sorted(OWN_TERMS)

@@ -467,3 +467,65 @@ def test_bench_optimizer_overhead_subtracts_exactly_the_time_in_the_cost() -> No
     r = bench_optimizer_overhead(N=64, H=10, nu=3, steps=5, warmup=1)
     for st, co, ov in zip(r["step_ms_all"], r["cost_ms_all"], r["overhead_ms_all"], strict=True):
         assert 0 < co < st and ov == pytest.approx(st - co)
+
+
+class ShapedDoubleIntegrator(DoubleIntegrator):
+    """The double integrator with a fixed sampling basis M (``noise_basis``)."""
+
+    def __init__(self, basis: torch.Tensor, *args: Any, **kw: Any):
+        super().__init__(*args, **kw)
+        self.basis = basis
+        self.calls = 0
+
+    def noise_basis(self, state: Any) -> torch.Tensor:
+        self.calls += 1
+        return self.basis
+
+
+def test_shaped_noise_samples_in_the_rollouts_basis_and_adapts_the_std_there() -> None:
+    """a = mean + M (std ⊙ ε): the sampled deviations are M times plain MPPI's with the same noise,
+    the std update measures z = M⁻¹ (a - mean), M is asked for once per optimize()."""
+    M = torch.tensor([[1.0, 0.5, 0.0], [0.0, 2.0, 0.0], [0.3, 0.0, 0.5]], dtype=torch.float64)
+    kw: dict[str, Any] = dict(num_particles=64, horizon=8, gamma=0.9, beta=0.5, step_size_mean=0.7,
+                              step_size_cov=0.4, init_std=(0.2, 0.3, 0.4), noise="gaussian_filtered", seed=5,
+                              iterations=2)
+    plain_rec = Recorder(DoubleIntegrator((0.3, 0.1, -0.2), dtype=torch.float64))
+    shaped_roll = ShapedDoubleIntegrator(M, (0.3, 0.1, -0.2), dtype=torch.float64)
+    shaped_rec = Recorder(shaped_roll)
+    shaped_rec.noise_basis = shaped_roll.noise_basis  # type: ignore[attr-defined]
+    plain = MPPI(MPPIConfig(**kw), plain_rec, dtype=torch.float64)
+    shaped = MPPI(MPPIConfig(**kw, shaped_noise=True), shaped_rec, dtype=torch.float64)
+    zero = torch.zeros(3, dtype=torch.float64)
+    var0 = shaped.std.square().clone()
+    shaped.optimize((zero, zero))
+    plain.optimize((zero, zero))
+    assert shaped_roll.calls == 1  # once per optimize, for both iterations
+    n = shaped.n_sampled
+    dev_plain = plain_rec.actions[0][:n]  # first iteration: mean 0, so these are std ⊙ ε
+    dev_shaped = shaped_rec.actions[0][:n]
+    assert torch.allclose(dev_shaped, dev_plain @ M.T)
+    # the std step of the first iteration, recomputed in the basis' coordinates
+    acts, costs = shaped_rec.actions[0], shaped_rec.costs[0]
+    J = (costs * 0.9 ** torch.arange(8, dtype=torch.float64)).sum(1)
+    w = torch.softmax(-(J - J.min()) / 0.5, dim=0)
+    z = acts @ torch.linalg.inv(M).T
+    var1 = 0.6 * var0 + 0.4 * torch.einsum("n,nhu->u", w, z.square()) / 8
+    mean1 = 0.7 * torch.einsum("n,nhu->hu", w, acts)
+    z2 = (shaped_rec.actions[1] - mean1) @ torch.linalg.inv(M).T
+    costs2 = shaped_rec.costs[1]
+    J2 = (costs2 * 0.9 ** torch.arange(8, dtype=torch.float64)).sum(1)
+    w2 = torch.softmax(-(J2 - J2.min()) / 0.5, dim=0)
+    var2 = 0.6 * var1 + 0.4 * torch.einsum("n,nhu->u", w2, z2.square()) / 8
+    assert torch.allclose(shaped.std.square(), var2)
+    assert not torch.allclose(plain.std.square(), var2)  # plain MPPI measures joint coordinates
+
+
+def test_shaped_noise_needs_a_rollout_with_a_basis_and_checks_its_shape() -> None:
+    cfg = MPPIConfig(num_particles=16, horizon=4, shaped_noise=True)
+    with pytest.raises(ConfigError, match="noise_basis"):
+        MPPI(cfg, DoubleIntegrator((0.1, 0.2)))
+    bad = ShapedDoubleIntegrator(torch.eye(3), (0.1, 0.2))
+    mppi = MPPI(cfg, bad)
+    zero = torch.zeros(2)
+    with pytest.raises(InputError, match="noise_basis returned shape"):
+        mppi.optimize((zero, zero))

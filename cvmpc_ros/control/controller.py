@@ -102,7 +102,8 @@ class WaiterController:
         t_h = torch.cumsum(torch.tensor(dts, dtype=dtype, device=self.device), 0)
         costs = build_costs(spec, panda, t_h, obj, dtype, self.device) + list(extra_costs)
         acc = torch.tensor(panda.config.limits.acceleration, dtype=dtype, device=self.device)
-        self.rollout = PandaRollout(self.kin, costs, dts, acc * spec.safety.acceleration_fraction)
+        self.rollout = PandaRollout(self.kin, costs, dts, acc * spec.safety.acceleration_fraction,
+                                    basis_radius=r.basis_radius, basis_damping=r.basis_damping)
         self.mppi = MPPI(spec.mppi, self.rollout, device=self.device, dtype=dtype)
         self.safety = SafetyFilter(spec.safety, panda.config.limits, panda.q_lower, panda.q_upper)
         self.goal: np.ndarray | None = None

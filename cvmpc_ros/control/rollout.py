@@ -54,6 +54,8 @@ class PandaRollout:
         costs: cost terms; each returns (N, H) already weighted.
         dts: (H,) [s] step lengths.
         acc_limit: (nq,) [rad/s^2] bounds the optimizer clamps actions to.
+        basis_radius: [m] rho of :meth:`noise_basis`.
+        basis_damping: [m] lambda of :meth:`noise_basis`'s damped pseudo-inverse.
     """
 
     def __init__(
@@ -62,6 +64,8 @@ class PandaRollout:
         costs: Sequence[CostTerm],
         dts: Sequence[float],
         acc_limit: torch.Tensor,
+        basis_radius: float = 0.5,
+        basis_damping: float = 0.05,
     ):
         self.kin = kinematics
         self.costs = list(costs)
@@ -77,6 +81,22 @@ class PandaRollout:
         lim = acc_limit.to(dtype=dt, device=dev)
         self.action_bounds = (-lim, lim)
         self.need_jacobian = any(c.needs_jacobian for c in self.costs)
+        self._basis_w = torch.tensor([1.0, 1.0, 1.0, basis_radius, basis_radius, basis_radius], dtype=dt,
+                                     device=dev).unsqueeze(-1)  # (6, 1) W
+        self._basis_damp = basis_damping**2 * torch.eye(6, dtype=dt, device=dev)
+
+    def noise_basis(self, state: RolloutState) -> torch.Tensor:
+        """(nq, nq) the sampling basis M at the start state: its first 6 columns are the damped
+        pseudo-inverse of the weighted tray Jacobian W J (W = diag(1, 1, 1, rho, rho, rho)), so a
+        unit coordinate is 1 m/s^2 of tray acceleration or rho * 1 rad/s^2 of angular acceleration;
+        the last is the unit null-space direction of W J (1 rad/s^2 of self-motion). Sampling in it
+        makes straight, non-rotating tray motions as likely as any other (joint-space noise turns
+        the tray about the vertical with every base-joint motion)."""
+        _, jac = self.kin.forward_with_jacobian(state.q, state.dq, torch.zeros_like(state.dq))  # (6, nq)
+        jw = jac * self._basis_w
+        pinv = jw.T @ torch.linalg.inv(jw @ jw.T + self._basis_damp)  # (nq, 6)
+        null = torch.linalg.svd(jw, full_matrices=True).Vh[-1]  # (nq,) unit, W J null = 0
+        return torch.cat([pinv, null.unsqueeze(-1)], dim=1)
 
     def integrate(
         self, q0: torch.Tensor, dq0: torch.Tensor, ddq: torch.Tensor, ddq0: torch.Tensor | None = None

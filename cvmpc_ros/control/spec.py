@@ -64,6 +64,11 @@ class RolloutConfig:
     dt_max: float = ranged(0.1, gt=0.0)  #: [s] length of the last step (>= dt: the steps grow)
     #: [rad] re-start rollouts from the measured q beyond this (0: at every step)
     reanchor_tolerance: float = ranged(0.05, ge=0.0)
+    #: [m] rho of the tray-space sampling basis (``mppi.shaped_noise``, PandaRollout.noise_basis): a
+    #: unit coordinate is 1 m/s^2 of tray acceleration or 1/rho rad/s^2 of angular acceleration
+    basis_radius: float = ranged(0.5, gt=0.0, le=5.0)
+    #: [m] damping of the basis' pseudo-inverse (bounded joint accelerations near singular poses)
+    basis_damping: float = ranged(0.05, gt=0.0, le=1.0)
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,9 @@ One iteration (``MPPIConfig.iterations`` per :meth:`MPPI.optimize`):
    ``std² ← (1 - s_Σ)·std² + s_Σ·mean_h Σ_n w_n (a_n - mean_old)²`` (floored at ``min_std``);
 5. the ``n_keep`` lowest-cost particles are kept for the next iteration.
 
+With ``shaped_noise`` the rollout chooses the sampling coordinates (:class:`ShapedRollout`): step 1
+draws ``mean + M(state) (std ⊙ noise)`` and step 4 measures the std of ``M⁻¹ (a - mean_old)``.
+
 Between control steps call :meth:`MPPI.shift` (warm start) and then :meth:`MPPI.optimize` again.
 """
 
@@ -66,6 +69,19 @@ class BoundedRollout(Rollout, Protocol):
     action_bounds: tuple[torch.Tensor, torch.Tensor]
 
 
+@runtime_checkable
+class ShapedRollout(Rollout, Protocol):
+    """A :class:`Rollout` that shapes the sampling noise (``MPPIConfig.shaped_noise``).
+
+    ``noise_basis(state)`` returns an invertible ``(nu, nu)`` matrix M (device/dtype of the
+    optimizer): the sampled sequences are ``mean + (std ⊙ ε) Mᵀ``, so the std (and its
+    adaptation) lives in the basis' coordinates z = M⁻¹ (a - mean). M = I is plain MPPI. Called
+    once per :meth:`MPPI.optimize`.
+    """
+
+    def noise_basis(self, state: Any) -> torch.Tensor: ...
+
+
 @dataclass(frozen=True)
 class MPPIConfig:
     """Settings of :class:`MPPI` (defaults: STORM's Franka settings where it has one)."""
@@ -89,6 +105,9 @@ class MPPIConfig:
     keep_mean: bool = True  #: also evaluate the current mean sequence itself as a particle
     iterations: int = 1  #: MPPI iterations per optimize() call (per control step)
     shift_fill: str = "repeat"  #: shift(): new last step repeats the last action, or 'zero'
+    #: sample in the rollout's basis: a = mean + M(state) (std ⊙ ε), M = rollout.noise_basis(state)
+    #: (nu, nu) invertible, std in the basis' units (see :class:`ShapedRollout`)
+    shaped_noise: bool = False
     seed: int = 0  #: seeds the noise (Halton scrambling / Gaussian generator)
 
     def __post_init__(self) -> None:
@@ -143,7 +162,7 @@ class MPPIConfig:
             raise bad("noise", f"'{self.noise}' is not one of {', '.join(NOISE_KINDS)}")
         if self.shift_fill not in SHIFT_FILLS:
             raise bad("shift_fill", f"'{self.shift_fill}' is not one of {', '.join(SHIFT_FILLS)}")
-        for name in ("keep_mean", "antithetic"):
+        for name in ("keep_mean", "antithetic", "shaped_noise"):
             if not isinstance(getattr(self, name), bool):
                 raise bad(name, f"must be true/false, got {getattr(self, name)!r}")
         if self.num_sampled < 1:
@@ -207,6 +226,7 @@ class MPPIConfig:
             keep_mean=f.bool("keep_mean", d.keep_mean),
             iterations=f.int("iterations", d.iterations, ge=1),
             shift_fill=f.str("shift_fill", d.shift_fill, choices=SHIFT_FILLS),
+            shaped_noise=f.bool("shaped_noise", d.shaped_noise),
             seed=f.int("seed", d.seed),
         )
         cfg = object.__new__(cls)  # validate with the file path in the errors
@@ -302,6 +322,21 @@ class MPPI:
                 antithetic=config.antithetic, seed=config.seed, device=self.device, dtype=dtype,
             )
 
+        # the sampling coordinates, decided here: plain (a = mean + std ⊙ ε) or the rollout's basis
+        self._basis_of: Callable[[Any], torch.Tensor | None] = _no_basis
+        self._sample: Callable[[torch.Tensor], Any] = self._sample_plain
+        self._coords: Callable[[torch.Tensor], torch.Tensor] = _identity
+        if config.shaped_noise:
+            if not isinstance(rollout, ShapedRollout):
+                raise ConfigError(f"shaped_noise needs a rollout with noise_basis(state); "
+                                  f"{type(rollout).__name__} has none")
+            self._basis_of = rollout.noise_basis
+            self._sample = self._sample_shaped
+            self._coords = self._shaped_coords
+        eye = torch.eye(nu, device=self.device, dtype=dtype)
+        self._basis = eye  #: (nu, nu) M of the current optimize() (shaped_noise)
+        self._basis_inv = eye
+
         self._fill_zero = config.shift_fill == "zero"
         self._update_cov: Callable[[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor], None] = (
             self._cov_step if self._s_cov > 0.0 else _no_cov_step
@@ -379,16 +414,25 @@ class MPPI:
     def _cov_step(
         self, actions: torch.Tensor, w: torch.Tensor, mean_old: torch.Tensor, ok: torch.Tensor
     ) -> None:
-        d2 = (actions - mean_old).square()  # (N, H, nu)
+        d2 = self._coords(actions - mean_old).square()  # (N, H, nu) in the sampling coordinates
         var_new = torch.einsum("n,nhu->u", w, d2) / self.H
         s = self._s_cov * ok.to(self.dtype)  # 0 when no particle was valid
         self.var = torch.maximum((1.0 - s) * self.var + s * var_new, self._min_var)
+
+    def _sample_plain(self, out: torch.Tensor) -> None:
+        torch.addcmul(self.mean, self.noise.sample(), self.var.sqrt(), out=out)
+
+    def _sample_shaped(self, out: torch.Tensor) -> None:
+        torch.add(self.mean, (self.noise.sample() * self.var.sqrt()) @ self._basis.T, out=out)
+
+    def _shaped_coords(self, dev: torch.Tensor) -> torch.Tensor:
+        return dev @ self._basis_inv.T  # z = M⁻¹ (a - mean)
 
     def _iterate(self, state: Any) -> torch.Tensor:
         """One MPPI iteration; returns the stats tensor [best J, mean J, ESS, entropy, finite count]."""
         acts = self._actions
         sampled = acts[self._sl_sampled]
-        torch.addcmul(self.mean, self.noise.sample(), self.var.sqrt(), out=sampled)
+        self._sample(sampled)
         self._clamp(sampled)
         acts[self._sl_keep] = self.kept
         acts[self._sl_mean] = self.mean
@@ -442,6 +486,13 @@ class MPPI:
                 cost (the policy is then left unchanged).
         """
         t0 = time.perf_counter()
+        basis = self._basis_of(state)
+        if basis is not None:
+            if basis.shape != (self.nu, self.nu):
+                raise InputError(f"rollout.noise_basis returned shape {tuple(basis.shape)}, expected "
+                                 f"({self.nu}, {self.nu})")
+            self._basis = basis.to(device=self.device, dtype=self.dtype)
+            self._basis_inv = torch.linalg.inv(self._basis)
         stats = self._iterate(state)
         for _ in range(self.config.iterations - 1):
             stats = self._iterate(state)
@@ -459,6 +510,14 @@ class MPPI:
             "iterations": float(self.config.iterations),
         }
         return self.mean.clone(), info
+
+
+def _no_basis(state: Any) -> None:
+    return None
+
+
+def _identity(x: torch.Tensor) -> torch.Tensor:
+    return x
 
 
 def _no_clamp(a: torch.Tensor) -> torch.Tensor:
