@@ -22,6 +22,8 @@ from sim_bridge.tracking import TRACKING_MODES
 LIMIT_FRACTION = 0.8
 #: [s] duration of the fast tracking trajectory
 TRAJECTORY_SECONDS = 5.0
+#: [rad] the fast trajectory's swing stays this far below the upper position limits
+POSITION_ROOM = 0.1
 
 #: (n,) times [s] -> (q, dq, ddq), each (n, 7) [rad, rad/s, rad/s^2]
 Motion = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -32,14 +34,18 @@ def fast_motion(sim: Simulator, fraction: float = LIMIT_FRACTION) -> Motion:
 
     Every joint follows ``q0 + A (1 - cos(w t))`` with ``A w = fraction * dq_max`` and
     ``A w^2 = fraction * ddq_max`` (datasheet limits of the robot profile): velocity and
-    acceleration peak at ``fraction`` of the limits. ``t`` is the time since the current state.
+    acceleration peak at ``fraction`` of the limits, unless the swing ``2 A`` would pass the upper
+    position limit (less :data:`POSITION_ROOM`): then ``A`` is cut to fit (and the peaks are lower;
+    the FR3's fast wrist, 5.26 rad/s at 10 rad/s^2, would swing 4.4 rad). ``t`` is the time since
+    the current state.
     """
     lim = sim.panda_cfg.limits
     vmax = np.array(lim.velocity)
     amax = np.array(lim.acceleration)
     w = amax / vmax  # [rad/s] so that A w = f vmax and A w^2 = f amax
-    amp = fraction * vmax / w  # [rad]
     q0 = sim.result().q
+    q_hi = np.array(lim.position_upper) if lim.position_upper is not None else sim._q_hi
+    amp = np.minimum(fraction * vmax / w, 0.5 * np.maximum(q_hi - POSITION_ROOM - q0, 0.0))  # [rad]
     t0 = sim.time
 
     def at(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

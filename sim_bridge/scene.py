@@ -287,6 +287,11 @@ def robot_spec(cfg: RobotConfig, *, meshes: bool = True) -> mujoco.MjSpec:
             path=cfg.source,
             field="robot.joint_names",
         )
+    for name in cfg.joint_names:
+        # the URDF's joint friction (the FR3's 0.2 N m, for Gazebo) is compensated by the robot
+        # itself (the torque it is commanded comes on top of its own gravity and friction
+        # compensation): as on the Panda, whose URDF has none, the simulated joints have none
+        joints[name].frictionloss = 0.0
     for g in spec.geoms:
         g.contype = 0
         g.conaffinity = 0

@@ -363,3 +363,20 @@ def test_controller_node_builds_the_profile_and_its_robot_description(tmp_path: 
             node.destroy_node()
     finally:
         rclpy.try_shutdown()
+
+
+# ---------------------------------------------------------------------------------- simulation
+def test_fr3_scene_tracks_like_the_panda() -> None:
+    """The FR3 scene: the profile's joints and datasheet torque limits, no joint friction (the robot
+    compensates its own), and the emulated computed-torque loop tracks the fast benchmark motion (cut
+    to the FR3's position range) as tightly as the Panda's (< 2 mrad)."""
+    from sim_bridge.bench import tracking_report
+
+    cfg = load_robot_config("fr3")
+    m = build_scene("cube", cfg).model
+    assert [m.joint(i).name for i in range(7)] == list(cfg.joint_names)
+    assert np.all(m.dof_frictionloss[:7] == 0.0)
+    np.testing.assert_allclose(m.actuator_ctrlrange[:, 1], cfg.limits.torque)
+    r = tracking_report(robot="fr3", tracking="computed_torque")
+    err = r["max_error_rad"]
+    assert isinstance(err, float) and err < 2e-3 and r["saturated_periods"] == 0, f"FR3 tracking {r}"
