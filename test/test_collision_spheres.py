@@ -3,6 +3,7 @@ shipped sphere file, the check of sent knots (box and table), the rollout cost."
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -128,12 +129,21 @@ def test_bounds_check_names_the_first_knot_out(panda) -> None:  # type: ignore[n
     why = box.check(path, times=np.arange(11) * 0.02)
     j = int(np.argmax(zs < floor - 0.01))
     assert why.startswith(f"knot {j} (+{j * 0.02:.2f} s)") and "outside the workspace box" in why, why
-    assert f"{(floor - 0.01 - zs[j]) * 1e3:.1f} mm" in why
-    assert box.check(path[::-1]) == ""  # starting outside and moving back in is allowed
+    assert f" {(floor - zs[j]) * 1e3:.1f} mm outside" in why and "box_margin 10 mm)" in why, why
+    # starting outside (5 cm) and moving back in is allowed, and out again up to the margin beyond
+    # where it began, but no further; measured from an explicit reference (the loop's), the same
+    assert box.check(path[::-1]) == ""
     further = q0 + np.linspace(0.0, 1.3, 14)[:, None] * (q1 - q0)
-    assert _tray_z(panda, further[-1])[2] < zs[-1] - 0.005
-    assert box.check(np.concatenate([path[::-1], path])) == ""  # ... and out again as far as it started
-    assert "outside" in box.check(np.concatenate([path[::-1], further]))  # ... but no further
+    z_far = np.array([_tray_z(panda, q)[2] for q in further])
+    bad = int(np.argmax(z_far < zs[-1] - 0.01))  # the first knot more than 1 cm below where it began
+    assert 10 < bad < len(further)
+    assert box.check(np.concatenate([path[::-1], further[:bad]])) == ""
+    why = box.check(np.concatenate([path[::-1], further]))
+    assert why.startswith(f"knot {11 + bad}:") and "of the 50 mm where the motion began" in why, why
+    ref = box.reference(path[-1])
+    assert abs(ref[0] - 0.05) < 1e-9
+    assert box.check(further[5:], ref=ref) == why.replace(f"knot {11 + bad}", f"knot {bad - 5}")
+    assert "outside" in box.check(further[10:], ref=box.reference(path[0]))  # from an inside reference
     # the table between the lowest points of the moving spheres at the start and at the end, so that
     # the downward path comes too near it; the column of link 1 and the shoulder, which do not move
     # down (the link-1 spheres and the one at the shoulder joint), are below that table from the start:
@@ -174,8 +184,17 @@ def test_bounds_cost_is_zero_inside_and_grows_outside(panda) -> None:  # type: i
     high_floor = Workspace(lower=(0.0, -1.0, z1 + 0.02), upper=(1.5, 1.0, 1.5))
     cost = BoundsCost(MotionBounds(MotionBoundsConfig(cost_weight=10.0), panda, load_spheres(), high_floor),
                       dtype=torch.float64)(traj)
-    np.testing.assert_allclose(cost[0, 1].item(), 10.0 * 0.02 ** 2, rtol=1e-9)
+    np.testing.assert_allclose(cost[0, 1].item(), 2 * 10.0 * 0.02 ** 2, rtol=1e-9)  # at rest: stop = p
     assert cost[0, 0].item() == 0.0 if z0 >= z1 + 0.02 else cost[0, 0].item() > 0.0
+    # inside the box, moving down at 0.5 m/s: its stopping point 0.25 / (2 a) lower is priced
+    cfg = MotionBoundsConfig(cost_weight=10.0)
+    lower = Workspace(lower=(0.0, -1.0, z0 - 0.03), upper=(1.5, 1.0, 1.5))
+    moving = dataclasses.replace(traj, tray=st._replace(v=torch.tensor([0.0, 0.0, -0.5],
+                                                                       dtype=torch.float64).expand(1, 2, 3)))
+    c = BoundsCost(MotionBounds(cfg, panda, load_spheres(), lower), dtype=torch.float64)(moving)
+    below = max(0.0, (z0 - 0.03) - (z0 - 0.25 / (2 * cfg.stop_deceleration)))
+    assert below > 0.05  # the state itself is 3 cm inside, its stopping point 6.6 cm outside
+    np.testing.assert_allclose(c[0, 0].item(), 10.0 * below ** 2, rtol=1e-9)
     # the table just under the tray plate: its spheres below the floor are priced
     table = BoundsCost(MotionBounds(MotionBoundsConfig(table_height=z1 - 0.01, table_clearance=0.0), panda,
                                     load_spheres(), ws), dtype=torch.float64)(traj)

@@ -5,6 +5,7 @@ inside the motion bounds (workspace box, table plane)."""
 from __future__ import annotations
 
 import dataclasses
+import re
 from typing import Any
 
 import numpy as np
@@ -201,10 +202,13 @@ def test_motion_leaving_the_bounds_halts_before_any_sent_knot_leaves(panda) -> N
         before += tks
     assert loop.status == lp.HALTED_LIMIT and "motion bounds" in loop.reason, loop.reason
     assert "outside the workspace box" in loop.reason and not loop.enabled
-    assert len(before) > 5 and all(bounds.check(tk.trajectory.positions) == "" for tk in before)
+    # the knot that would have crossed lay beyond those already sent (the committed ones)
+    D = loop.planner.cfg.commit_periods
+    assert int(re.search(r"knot (\d+)", loop.reason).group(1)) >= D, loop.reason
+    assert before and all(bounds.check(tk.trajectory.positions) == "" for tk in before)
     tray_y = [panda.tray_state(q, np.zeros(7), np.zeros(7))["p"][1] for tk in before
               for q in tk.trajectory.positions]
-    assert max(tray_y) <= 0.1 + 0.01 + 1e-6 and max(tray_y) > 0.05
+    assert max(tray_y) <= 0.1 + 0.01 + 1e-6
     stop = r.run(40)
     assert not any(tk.stepped for tk in stop) and loop.planner.at_rest
     assert loop.stats.bounds_halts == 1
@@ -225,7 +229,8 @@ def test_motion_leaving_the_bounds_halts_before_any_sent_knot_leaves(panda) -> N
         before += tks
     assert loop.status == lp.HALTED_LIMIT and "too near the table" in loop.reason, loop.reason
     assert loop.enabled  # halt_disables false: a new goal resumes
-    assert len(before) > 5 and all(table.check(tk.trajectory.positions) == "" for tk in before)
+    assert int(re.search(r"knot (\d+)", loop.reason).group(1)) >= D, loop.reason
+    assert before and all(table.check(tk.trajectory.positions) == "" for tk in before)
     # a goal that keeps the bounds resumes and is reached without another halt
     r.run(40)
     assert loop.on_goal(np.array([0.5, 0.1, 0.5]), "world") == ""

@@ -123,6 +123,9 @@ class ControlLoop:
         self.last_rejection = ""
         self.rejected_flag = False  #: show rejected-goal until the next status change
         self.halt_cause = ""  #: why the last halt began
+        #: the motion bounds' reference (:meth:`MotionBounds.reference`): the start state, then the knot
+        #: where each goal's motion begins (a motion may move back in, never creep further out)
+        self.bounds_ref: tuple[float, np.ndarray] | None = None
         self.awaiting_since: float | None = None  #: sync: steady time of the unanswered command
         self.last_answered: float | None = None  #: sync: stamp of the last answered state
         self.dist: float = math.nan
@@ -293,6 +296,8 @@ class ControlLoop:
             # grid index 1 at the middle of this tick's period: real-time ticks land mid-period
             pl.reset(s.q, t - 1.5 * pl.period)
             self.started = True
+            if self.bounds is not None:
+                self.bounds_ref = self.bounds.reference(s.q)
         k = pl.index(t)
         if k <= pl.last_k:  # a tick early in the period it already served: the next one sends
             self.stats.skipped += 1
@@ -308,6 +313,8 @@ class ControlLoop:
             ctl.set_goal(self.goal)
             ctl.mppi.reset(seed=self.goal_seed)
             self._set_motion(MOVING, "driving to the goal")
+            if self.bounds is not None:
+                self.bounds_ref = self.bounds.reference(pl.knot(k)[0])
         step = bool(not stale and self.goal is not None and self.enabled and not self.halted)
         if not step and self.motion == IDLE:
             self.reason = "waiting for a goal" if self.enabled else \
@@ -320,6 +327,9 @@ class ControlLoop:
                 self.stats.reanchors += 1
                 pl.reanchor(s.q, s.dq, s.stamp, k)
                 reanchored = True
+                if self.bounds is not None and self.bounds_ref is not None:  # found further out: from there
+                    box, depth = self.bounds.reference(s.q)
+                    self.bounds_ref = (max(box, self.bounds_ref[0]), np.maximum(depth, self.bounds_ref[1]))
         if step and pl.last_k >= 0 and k > pl.last_k + 1:
             ctl.mppi.shift(k - pl.last_k - 1)  # periods the warm start skipped
         try:
@@ -368,7 +378,7 @@ class ControlLoop:
         where it leaves the bounds the reason says so."""
         assert self.bounds is not None
         traj = plan.trajectory
-        why = self.bounds.check(traj.positions, traj.times)
+        why = self.bounds.check(traj.positions, traj.times, self.bounds_ref)
         if not why:
             return plan, step
         if step:
@@ -376,7 +386,7 @@ class ControlLoop:
             self._halt(HALTED_LIMIT, f"motion bounds: {why}")
             plan = self.planner.plan(k, step=False)
             step = False
-            also = self.bounds.check(plan.trajectory.positions, plan.trajectory.times)
+            also = self.bounds.check(plan.trajectory.positions, plan.trajectory.times, self.bounds_ref)
             if also:
                 self.reason += f" (the stop too: {also})"
         elif not self.halted:
