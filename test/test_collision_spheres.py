@@ -186,6 +186,12 @@ def test_bounds_cost_is_zero_inside_and_grows_outside(panda) -> None:  # type: i
                       dtype=torch.float64)(traj)
     np.testing.assert_allclose(cost[0, 1].item(), 2 * 10.0 * 0.02 ** 2, rtol=1e-9)  # at rest: stop = p
     assert cost[0, 0].item() == 0.0 if z0 >= z1 + 0.02 else cost[0, 0].item() > 0.0
+    # both states below the box's floor: the first is the reference, only the further drop is priced
+    above = Workspace(lower=(0.0, -1.0, z0 + 0.05), upper=(1.5, 1.0, 1.5))
+    rel = BoundsCost(MotionBounds(MotionBoundsConfig(cost_weight=10.0), panda, load_spheres(), above),
+                     dtype=torch.float64)(traj)
+    assert z1 < z0 and rel[0, 0].item() == 0.0
+    np.testing.assert_allclose(rel[0, 1].item(), 2 * 10.0 * (z0 - z1) ** 2, rtol=1e-9)
     # inside the box, moving down at 0.5 m/s: its stopping point 0.25 / (2 a) lower is priced
     cfg = MotionBoundsConfig(cost_weight=10.0)
     lower = Workspace(lower=(0.0, -1.0, z0 - 0.03), upper=(1.5, 1.0, 1.5))

@@ -23,6 +23,9 @@ links are left to the check (their spheres over the N x H rollout states cost ab
 this CPU, as much as the tray kinematics itself). Since every message ends in a braking tail, which
 the check sees too, the box is also priced at each state's stopping point ``p + v |v| / (2 a)``:
 the optimizer slows down near a face of the box instead of planning a stop that would cross it.
+Like the check, the cost prices going *further* out than the rollout's first state (per axis, per
+tray sphere): a start outside the box is no reason to rush in (a cost on the excursion itself made
+the optimizer throw the tray inward from the 'left' start, and its planned stops far out).
 """
 
 from __future__ import annotations
@@ -124,8 +127,8 @@ class MotionBounds:
 
 class BoundsCost:
     """weight * (box excursion of the tray origin^2 + that of its stopping point^2 + depth of the
-    lowest tray sphere below the floor^2) per rollout state: zero inside the box proper (no margin)
-    and above the floor (module docstring)."""
+    lowest tray sphere below the floor^2) per rollout state, each beyond that of the rollout's first
+    state: zero inside the box proper (no margin) and above the floor (module docstring)."""
 
     name: ClassVar[str] = "motion_bounds"
     needs_jacobian: ClassVar[bool] = False
@@ -146,10 +149,12 @@ class BoundsCost:
     def __call__(self, traj: RolloutTrajectory) -> torch.Tensor:
         p, R, v = traj.tray.p, traj.tray.R, traj.tray.v  # (N, H, 3), (N, H, 3, 3), (N, H, 3)
         stop = p + v * (torch.linalg.vector_norm(v, dim=-1, keepdim=True) * self.half_inv_a)
-        out = torch.relu(self.lo - p) + torch.relu(p - self.hi)
+        out = torch.relu(self.lo - p) + torch.relu(p - self.hi)  # (N, H, 3) per axis
+        ref = out[:, :1]  # the first state's
         out_stop = torch.relu(self.lo - stop) + torch.relu(stop - self.hi)
-        cost = out.square().sum(-1) + out_stop.square().sum(-1)
+        cost = torch.relu(out - ref).square().sum(-1) + torch.relu(out_stop - ref).square().sum(-1)
         if self.c.shape[0]:
             z = p[..., 2:3] + R[..., 2, :] @ self.c.T  # (N, H, T) world z of the tray spheres
-            cost = cost + torch.relu(self.floor - z).amax(-1).square()
+            depth = torch.relu(self.floor - z)
+            cost = cost + torch.relu(depth - depth[:, :1]).amax(-1).square()
         return self.weight * cost
