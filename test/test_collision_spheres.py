@@ -28,10 +28,14 @@ def _random_q(panda, rng, n):  # type: ignore[no-untyped-def]
     return rng.uniform(lo, hi, size=(n, 7))
 
 
-def test_sphere_centres_match_pinocchio(panda) -> None:  # type: ignore[no-untyped-def]
-    """Every sphere of the shipped file, on every frame kind, at 50 random configurations: the batched
-    torch centres equal Pinocchio's frame placements applied to the local centres (float64 to 1e-12,
-    float32 to 1e-5 m); the joint frames equal Pinocchio's oMi."""
+@pytest.mark.parametrize("robot", ["panda", "fr3"])
+def test_sphere_centres_match_pinocchio(robot: str) -> None:
+    """Every sphere of the shipped file, on every frame kind, at 50 random configurations of each
+    robot profile: the batched torch centres equal Pinocchio's frame placements applied to the local
+    centres (float64 to 1e-12, float32 to 1e-5 m); the joint frames equal Pinocchio's oMi."""
+    from cvmpc_ros.robot.model import build_robot_model
+
+    panda = build_robot_model(robot)
     rng = np.random.default_rng(3)
     spheres = load_spheres()
     assert {s.frame for s in spheres} == set(FRAMES)  # the shipped file uses every frame kind
@@ -63,11 +67,15 @@ def test_sphere_centres_match_pinocchio(panda) -> None:  # type: ignore[no-untyp
         kin.centers(torch.zeros(3, 6, dtype=torch.float64))
 
 
-def test_spheres_cover_the_arm_and_bound_the_tray_from_below(panda) -> None:  # type: ignore[no-untyped-def]
-    """The shipped cover has no gap along the arm: at random configurations every point on the
-    segments between consecutive joint origins from the shoulder to the flange, and on to the hand,
-    lies inside some sphere; and no point of the tray plate (its 8 box corners) is lower than the
-    lowest bottom of the tray's spheres."""
+@pytest.mark.parametrize("robot", ["panda", "fr3"])
+def test_spheres_cover_the_arm_and_bound_the_tray_from_below(robot: str) -> None:
+    """The shipped cover has no gap along the arm of either profile: at random configurations every
+    point on the segments between consecutive joint origins from the shoulder to the flange, and on
+    to the hand, lies inside some sphere; and no point of the tray plate (its 8 box corners) is lower
+    than the lowest bottom of the tray's spheres."""
+    from cvmpc_ros.robot.model import build_robot_model
+
+    panda = build_robot_model(robot)
     rng = np.random.default_rng(4)
     spheres = load_spheres()
     kin = SphereKinematics(panda, spheres)
