@@ -106,6 +106,8 @@ def test_every_shipped_controller_builds_its_cost_terms(panda) -> None:  # type:
         assert len(built) == len(ctrl.rollout.costs), n  # one term of each name
         assert built == {**COMMON_TERMS, **OWN_TERMS[n]}, n
         assert ctrl.spec.description, n
+        # how every one samples: joint-space noise (shaped_noise off), two iterations per period
+        assert (ctrl.spec.mppi.shaped_noise, ctrl.spec.mppi.iterations) == (False, 2), n
     assert load_controller_spec("mpc-biased").nominal.mu == 0.6
     assert load_controller_spec("mpc-friction").nominal.mu is None
     assert load_controller_spec("cvmpc-pwp").value_ensemble.pessimism == "pwp"  # type: ignore[union-attr]
