@@ -106,10 +106,18 @@ def test_shipped_studies_hold_the_papers_numbers() -> None:
     biased = cells(dict(load_study("biased_demonstrator").sweeps)["main"])
     mus = {Path(c.eval["object"]).stem: c.collect[0]["mu"] for c in biased}
     assert set(mus.values()) == {0.6} and len(mus) == 4  # one demonstrator belief, four true mu
-    # the studies that train on the same 50 centre demonstrations share one collection
-    plans = [model_plan(c) for n in ("kxlambda_value", "baselines", "observations")
-             for _, s in load_study(n).sweeps for c in cells(s)]
-    assert len({p.data_key for p in plans if p is not None}) == 1
+    # the studies on the shipped models' demonstrations share one collection; the observation sets
+    # are trained on the paper's 50 centre demonstrations alone (the left start stays unseen)
+    def keys(name: str) -> set[str]:
+        return {p.data_key for _, s in load_study(name).sweeps for c in cells(s) if (p := model_plan(c)) is not None}
+
+    shared = keys("kxlambda_value")
+    assert len(shared) == 1
+    assert keys("kxlambda_learned_cost") == keys("baselines") == keys("pessimism_isp_pwp") == shared
+    assert len(keys("observations")) == 1 and keys("observations") != shared
+    (oc,) = {tuple(c.collect[0].items()) for _, s in obs.sweeps for c in cells(s)}
+    assert dict(oc)["start"] == "center" and dict(oc)["episodes"] == 50
+    assert len(keys("biased_demonstrator")) == 4  # one collection per true mu
 
 
 def test_episodes_scale() -> None:

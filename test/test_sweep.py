@@ -18,7 +18,7 @@ import yaml
 
 from cvmpc_ros.cli.main import main as cvmpc
 from cvmpc_ros.errors import ConfigError, InputError
-from cvmpc_ros.evaluation.sweep import cell_name, cells, load_sweep_spec, run_sweep
+from cvmpc_ros.evaluation.sweep import cell_name, cells, load_sweep_spec, model_plan, run_sweep
 
 TINY = {"eval": {"controller": "mpc-goal", "episodes": 2, "time_limit": 0.4, "seed": 0}, "grid": {"seed": [3, 4]}}
 
@@ -102,6 +102,31 @@ def test_cell_names(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match="share the name"):
         load_sweep_spec(write_spec(tmp_path, {"eval": {"controller": "mpc-goal"},
                                               "grid": {"object": ["a/cube.yaml", "b/cube.yaml"]}}))
+
+
+def test_model_hash_follows_file_contents_not_paths(tmp_path: Path) -> None:
+    from cvmpc_ros.evaluation.sweep import file_identity
+
+    root = Path(__file__).parents[1] / "config"
+    assert file_identity("controller", "mpc-friction") == file_identity("controller",
+                                                                          str(root / "controllers/mpc-friction.yaml"))
+    assert file_identity("object", "cube") == file_identity("object", str(root / "objects/cube.yaml"))
+    assert file_identity("object", "cube") != file_identity("object", "small_cube")
+    ctrl = tmp_path / "demo.yaml"
+    ctrl.write_text(f"base: {root / 'controllers/mpc-friction.yaml'}\n")
+    a = file_identity("controller", str(ctrl))
+    ctrl.write_text(f"base: {root / 'controllers/mpc-friction.yaml'}\ngoal: {{approach_speed: 0.5}}\n")
+    b = file_identity("controller", str(ctrl))
+    assert a["name"] == b["name"] == "demo" and a["sha256"] != b["sha256"]
+    # the spec's data hash: the same for a name and its path, another for another demonstrator
+    def key(ctrl_value: str) -> str:
+        spec = load_sweep_spec(write_spec(tmp_path, {"eval": {"controller": "cvmpc"}, "train": {},
+                                                     "collect": {"controller": ctrl_value}}))
+        plan = model_plan(cells(spec)[0])
+        assert plan is not None
+        return plan.data_key
+
+    assert key("mpc-friction") == key(str(root / "controllers/mpc-friction.yaml")) != key(str(ctrl))
 
 
 def test_relative_paths_and_templates_resolve_against_the_spec(tmp_path: Path) -> None:

@@ -1,16 +1,24 @@
 title: "CV-MPC against the baselines (paper Fig. 4)"
 description: >-
-  60 random goals from the centre (seed 0, the same goals for every controller) with the paper
-  cube (mu 0.3): CV-MPC and the learned one-step cost each on an ensemble of K = 80 trained on 50
-  centre demonstrations (one collection, two trainings: the training target follows the
-  controller), the demonstrator `mpc-friction` (true mu), `mpc-biased` (believes mu 0.6) and
-  `mpc-orientation` (a strong level-tray cost). Each baseline is compared with `cvmpc` on the same
-  goals.
+  60 random goals from the centre (seed 0, the same goals for every controller) with the paper cube
+  (mu 0.3): CV-MPC and the learned one-step cost, each on an ensemble of K = 80 trained here (one
+  collection, two trainings: the training target follows the controller), the demonstrator
+  `mpc-friction` (true mu), `mpc-biased` (believes mu 0.6) and `mpc-orientation` (a strong
+  level-tray cost). Each baseline is compared with `cvmpc` on the same goals. The demonstrations are
+  those of the shipped models (scripts/make-default-model.sh): 50 from the centre, 50 from the left
+  start, 30 from the centre by the hasty demonstrator, the nominal mu drawn per episode in [0.3,
+  1.0] (16 of the 130 slip) -- not the paper's 50 from the centre, which here carry no slip (0 of 50
+  in this runner's smoke run; 0 of 16 by the hasty demonstrator), leaving a value ensemble nothing
+  to be pessimistic about (README, 'Demonstrations with slips').
 paired: controller
 sweeps:
   main:
     eval: {object: cube, episodes: 60, seed: 0, start: center}
-    collect: {episodes: 50, object: cube, start: center, seed: 0, controller: mpc-friction, mu_max: 1.0}
+    collect:  # the shipped models' demonstrations (scripts/make-default-model.sh), see the description
+      - {episodes: 50, object: cube, start: center, seed: 0, controller: mpc-friction, mu_max: 1.0}
+      - {episodes: 50, object: cube, start: left, seed: 1, controller: mpc-friction, mu_max: 1.0}
+      - {episodes: 30, object: cube, start: center, seed: 2, controller: ../controllers/_demonstrator-hasty.yaml,
+         mu_max: 1.0}
     train: {ensemble: 80, seed: 0}
     grid:
       controller: [cvmpc, mpc-friction, mpc-biased, mpc-orientation, mpc-learned-cost]

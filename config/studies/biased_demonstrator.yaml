@@ -3,7 +3,9 @@ description: >-
   The demonstrator believes mu = 0.6 (`mpc-friction` with nominal mu 0.6, i.e. `mpc-biased`) on
   cubes whose true mu is 0.5, 0.4, 0.3 or 0.2 (config/studies/objects/). For each cube, 50
   demonstrations from the centre by that demonstrator train a value ensemble (K = 80); CV-MPC on it
-  and the biased demonstrator itself then run the same 20 goals (seed 0), paired.
+  and the biased demonstrator itself then run the same 20 goals (seed 0), paired. The demonstrator's
+  own cell says how often it failed on that cube, i.e. how many failures its demonstrations hold to
+  learn from.
 paired: controller
 sweeps:
   main:

@@ -1,9 +1,9 @@
 title: "Generalising across object shapes from mixed demonstrations (paper case study 2, fig:household_obj)"
 description: >-
   A value ensemble (K = 80) trained on 100 demonstrations, 20 with each of five of the hardest
-  objects (the tall and top-heavy ones), tested on every shipped object but the cubes: 60 goals
-  from the centre and 20 from the left start (goals on the right half), as the paper's 80 trials
-  per object. The paper's household objects are real; ours are the shipped simulated objects.
+  objects (the tall and top-heavy ones), tested on every shipped object but the cubes: 60 goals from
+  the centre and 20 from the left start (goals on the right half), as the paper's 80 trials per
+  object. The paper's household objects are real; ours are the shipped simulated objects.
 sweeps:
   center:
     eval: {controller: cvmpc, episodes: 60, seed: 0, start: center}

@@ -1,14 +1,20 @@
 title: "Generalising to other convex objects (paper case study 1, table tab:gen1)"
 description: >-
-  A value ensemble (K = 80) trained on 50 centre demonstrations with the real cube
+  A value ensemble (K = 80) trained on demonstrations with the real cube
   (config/objects/cube_real.yaml: 0.06 kg, CoM 0.025 m above the tray, mu 0.3), tested on it and on
-  8 other shipped objects of the same mu that it never saw (other sizes, masses, shapes, CoM
-  heights and offsets), 60 goals each (seed 0). The paper's test objects are real ones, ours
-  simulated stand-ins: only the range compares, not object by object.
+  8 other shipped objects of the same mu that it never saw (other sizes, masses, shapes, CoM heights
+  and offsets), 60 goals from the centre each (seed 0). The paper's test objects are real ones, ours
+  simulated stand-ins: only the range compares, not object by object. The demonstrations follow the
+  shipped models' recipe on the real cube (50 centre, 50 left, 30 hasty; nominal mu in [0.3, 1.0])
+  rather than the paper's 50, for the slips (see kxlambda_value).
 sweeps:
   main:
     eval: {controller: cvmpc, episodes: 60, seed: 0, start: center}
-    collect: {episodes: 50, object: cube_real, start: center, seed: 0, controller: mpc-friction, mu_max: 1.0}
+    collect:  # the shipped models' recipe (scripts/make-default-model.sh) on the real cube
+      - {episodes: 50, object: cube_real, start: center, seed: 0, controller: mpc-friction, mu_max: 1.0}
+      - {episodes: 50, object: cube_real, start: left, seed: 1, controller: mpc-friction, mu_max: 1.0}
+      - {episodes: 30, object: cube_real, start: center, seed: 2, controller: ../controllers/_demonstrator-hasty.yaml,
+         mu_max: 1.0}
     train: {ensemble: 80, seed: 0}
     grid:
       object: [cube_real, small_cube, brick, flat_box, offset_cube, puck, can, glass, top_heavy_box]

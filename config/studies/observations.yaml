@@ -1,10 +1,13 @@
 title: "Observation sets of the value functions (paper appendix tables tab:same_loc, tab:diff_start_loc)"
 description: >-
-  Value ensembles (K = 80) on each observation set — full [p, v, a, R], vel_acc_rot [v, a, R],
-  vel_acc [v, a], rot [R] — trained on the same 50 demonstrations from the centre start, tested on
-  60 goals from the centre (same start as the training) and 60 from the left start (goals on the
-  right half: a start never seen in training). `cvmpc` expects vel_acc_rot; on the other sets it
-  runs as a variant that differs only in the observation set.
+  Value ensembles (K = 80) on each observation set -- full [p, v, a, R], vel_acc_rot [v, a, R],
+  vel_acc [v, a], rot [R] -- trained on the same 50 demonstrations from the centre start (the
+  paper's), tested on 60 goals from the centre (the training start) and 60 from the left start
+  (goals on the right half: a start never seen in training). `cvmpc` expects vel_acc_rot; on the
+  other sets it runs as a variant that differs only in the observation set. Caveat: 50 centre
+  demonstrations by the true-mu demonstrator (nominal mu in [0.3, 1.0]) held no slip in this
+  runner's smoke run (0 of 50); without slips every observation set learns a constant value, so
+  check the collection's slip count (`cvmpc collect` prints it) before reading this table.
 sweeps:
   main:
     eval: {controller: cvmpc, object: cube, episodes: 60, seed: 0}

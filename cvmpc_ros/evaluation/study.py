@@ -351,8 +351,8 @@ def study_markdown(d: Mapping[str, Any]) -> list[str]:
                    _num(c["alpha_max_deg"], 1), _num(c["v_max"]), fails]
             if has_paper:
                 p = by_name.get((sname, c["name"]))
-                row.append("" if p is None else (f"{p['success']:.1f}" if p["success"] is not None else "")
-                           + (f" ({p['text']})" if p and p["text"] else ""))
+                parts = [] if p is None else [f"{p['success']:.1f}" if p["success"] is not None else "", p["text"]]
+                row.append(" ".join(x for x in parts if x))
             lines.append("| " + " | ".join(row) + " |")
         lines += ["", f"![{d['name']} {sname}](study/{sw['figure']})", ""]
     comps = d.get("comparisons", [])

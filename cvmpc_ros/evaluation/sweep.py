@@ -29,8 +29,9 @@ is skipped, after checking that it was made with the same settings; files are wr
 gets its own model: the demonstrations are collected and labelled once per distinct
 collect+label settings (``DIR/_data/<hash>/``), and a model is trained once per distinct
 data+train settings (``DIR/_models/<hash>/``), the hash being that of the settings (sha256 of
-their JSON). The training target follows the controller's term (value ensemble or one-step cost
-ensemble); the observation set is ``train.obs`` or the controller's. A controller whose file
+their JSON; a controller, object or config file by its name and contents, :func:`file_identity`).
+The training target follows the controller's term (value ensemble or one-step cost ensemble);
+the observation set is ``train.obs`` or the controller's. A controller whose file
 expects another observation set runs as a variant file beside the model (``base:`` the
 controller, its ``value_ensemble.obs`` the model's).
 
@@ -398,6 +399,32 @@ def settings_hash(settings: Any) -> str:
     return hashlib.sha256(blob).hexdigest()[:12]
 
 
+def file_identity(kind: str, value: Any) -> Any:
+    """What a named or path-given controller / object / config stands for in a settings hash: its
+    name (a path's stem) and the sha256 of its contents — for a controller, of the file merged onto
+    its bases — so the hash does not depend on where the checkout lies and changes with the file."""
+    if not isinstance(value, str):
+        return value
+    from cvmpc_ros.paths import resolve_named
+
+    try:
+        if kind == "controller":
+            from cvmpc_ros.control.spec import _read
+
+            content: Any = _read(resolve_named("controller", "controllers", value))[0]
+        elif kind == "object":
+            content = load_yaml(resolve_named("object", "objects", value))
+        else:
+            content = load_yaml(value)
+    except CvmpcError:
+        return value
+    return {"name": Path(value).stem, "sha256": settings_hash(content)}
+
+
+def _hashable(settings: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: file_identity(k, v) if k in ("controller", "object", "config") else v for k, v in settings.items()}
+
+
 @dataclass(frozen=True)
 class ModelPlan:
     """What a cell's model is trained from, and where it goes."""
@@ -419,11 +446,11 @@ def model_plan(cell: Cell) -> ModelPlan | None:
     if ve is None:
         return None
     data_settings = {"collect": [dict(c) for c in cell.collect], "label": dict(cell.label)}
-    data_key = settings_hash(data_settings)
+    data_key = settings_hash({"collect": [_hashable(c) for c in cell.collect], "label": dict(cell.label)})
     obs = str(cell.train.get("obs", ve.obs or "rot"))
     train = {**{k: v for k, v in cell.train.items()}, "obs": obs,
              "target": "value" if ve.kind == "value_ensemble" else "cost"}
-    hashed = {k: v for k, v in train.items() if k not in _UNHASHED_TRAIN}
+    hashed = _hashable({k: v for k, v in train.items() if k not in _UNHASHED_TRAIN})
     return ModelPlan(data_key=data_key, data_settings=data_settings,
                      model_key=settings_hash({"data": data_key, "train": hashed}), train=train, obs=obs)
 
