@@ -232,3 +232,29 @@ def test_late_and_early_ticks_send_the_same_messages() -> None:
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x.trajectory.positions, y.trajectory.positions)
         assert x.trajectory.stamp == y.trajectory.stamp
+
+
+@pytest.mark.parametrize("robot", ["panda", "fr3"])
+def test_braking_tail_keeps_the_position_and_velocity_limits(robot: str) -> None:
+    """A knot with a large acceleration (the start of a fast move): a long Hermite stop keeps
+    accelerating before it stops (v overshoots by about a0 T / 7, q by a0 T^2 / 12), so durations
+    that leave the safety filter's position range or velocity bounds are not candidates. Every
+    sampled state of the chosen stop is inside them (checked on a fine grid, not only the knots)."""
+    from cvmpc_ros.control.braking import hermite_stop
+
+    ctl = make_controller("mpc-goal", "cube", robot=robot)
+    tail = ctl.planner().tail
+    f = ctl.safety
+    q0 = ctl.panda.config.home_q("center")
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        a0 = rng.uniform(-1.0, 1.0, 7) * f.a_max
+        lo_v, hi_v = f.velocity_bounds(q0)
+        v0 = rng.uniform(0.3, 0.8, 7) * np.where(rng.uniform(size=7) < 0.5, lo_v, hi_v)
+        q, v, a = tail(q0, v0, a0)
+        n = len(q)
+        assert not np.any(v[-1]) and not np.any(a[-1])  # still a stop to rest
+        qs, vs, _, _ = hermite_stop(q0, v0, a0, n * T, np.linspace(0.0, 1.0, 201))
+        assert np.all(qs >= f.lo - 1e-9) and np.all(qs <= f.hi + 1e-9), (n, qs.min(0), qs.max(0))
+        lo, hi = f.velocity_bounds(qs)
+        assert np.all(vs >= np.minimum(lo, v0) - 1e-9) and np.all(vs <= np.maximum(hi, v0) + 1e-9), n

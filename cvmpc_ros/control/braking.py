@@ -15,6 +15,10 @@ grid are exact states that a joint_trajectory_controller's quintic spline reprod
 T is the shortest of a fixed ladder of durations (whole control periods) for which every sampled
 state keeps:
 
+* the joint positions inside the safety filter's range and the velocities inside its bounds (the
+  position-dependent ones where the robot has them): with a large start acceleration a0 a long
+  stop keeps accelerating before it stops (the velocity overshoots by about a0 T / 7, the position
+  travels v0 T / 2 + a0 T^2 / 12), so a long duration is no longer the gentle one;
 * the joint acceleration and jerk within ``acceleration_fraction`` / ``jerk_fraction`` of the limits;
 * the object on the tray: where the controller has a friction-cone model (the demonstrator), its
   contact forces stay inside the cone (violation 0); otherwise the tray's gravito-inertial
@@ -22,7 +26,9 @@ state keeps:
   objects that are not modelled: 0.2 by default, below the cube's 0.3) and the tray's normal
   load stays positive.
 
-If no duration passes, the longest is used (and :attr:`BrakingTail.last_feasible` says so).
+If no duration passes the object check, the longest that keeps the joint limits is used; if none
+keeps the positions and velocities, the shortest that keeps acceleration and jerk (the least
+travel); :attr:`BrakingTail.last_feasible` says when a bound was given up.
 """
 
 from __future__ import annotations
@@ -78,11 +84,16 @@ class BrakingTail:
         object_violation: tray states -> (M,) cone violation of the controller's object model,
             or None (the point-mass bound of ``cfg.mu``).
         mu_model: the model's friction coefficient (with ``object_violation``).
+        q_lower, q_upper: (nq,) [rad] the position range of every state of the stop (None: unbounded).
+        velocity_bounds: q (..., nq) -> (lo, hi) (..., nq) [rad/s] the velocity interval at q
+            (None: unbounded); a knot already beyond a bound may not go further out.
     """
 
     def __init__(self, cfg: BrakingConfig, period: float, a_max: np.ndarray, j_max: np.ndarray,
                  tray_states: Callable[[np.ndarray, np.ndarray, np.ndarray], TrayState],
-                 object_violation: Callable[[TrayState], torch.Tensor] | None, mu_model: float | None = None):
+                 object_violation: Callable[[TrayState], torch.Tensor] | None, mu_model: float | None = None,
+                 q_lower: np.ndarray | None = None, q_upper: np.ndarray | None = None,
+                 velocity_bounds: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None):
         self.cfg = cfg
         self.period = float(period)
         self.a_lim = np.asarray(a_max, dtype=np.float64) * cfg.acceleration_fraction
@@ -95,6 +106,10 @@ class BrakingTail:
         #: [-] the friction a stop may use, for the first guess of its duration
         self.mu_bound = float(cfg.mu if mu_model is None else mu_model)
         self._g = np.array([0.0, 0.0, -GRAVITY])
+        nq = self.a_lim.shape[0]
+        self.q_lo = np.full(nq, -np.inf) if q_lower is None else np.asarray(q_lower, dtype=np.float64)
+        self.q_hi = np.full(nq, np.inf) if q_upper is None else np.asarray(q_upper, dtype=np.float64)
+        self.velocity_bounds = velocity_bounds or _unbounded
 
     def __call__(self, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -115,9 +130,22 @@ class BrakingTail:
         acc = v0 / dur * (6 * fine ** 2 - 6 * fine) + a0 * (3 * fine ** 2 - 4 * fine + 1)
         ends = np.array([0.0, 1.0])[None, :, None]
         jerk = v0 / dur ** 2 * (12 * ends - 6) + a0 / dur * (6 * ends - 4)
-        ok = np.all(np.abs(acc) <= self.a_lim + 1e-9, axis=(1, 2)) & np.all(np.abs(jerk) <= self.j_lim + 1e-9,
-                                                                           axis=(1, 2))
-        cands = [n for n, good in zip(self.ladder, ok, strict=True) if good] or [self.ladder[-1]]
+        ok_dyn = (np.all(np.abs(acc) <= self.a_lim + 1e-9, axis=(1, 2))
+                  & np.all(np.abs(jerk) <= self.j_lim + 1e-9, axis=(1, 2)))
+        # positions and velocities on the same grid, against the filter's range (a knot beyond a
+        # bound may stay there but not go further)
+        f2, f3, f4 = fine ** 2, fine ** 3, fine ** 4
+        vel = v0 * (2 * f3 - 3 * f2 + 1) + a0 * dur * (f3 - 2 * f2 + fine)
+        pos = q0 + dur * (v0 * (f4 / 2 - f3 + fine) + a0 * dur * (f4 / 4 - 2 * f3 / 3 + f2 / 2))
+        v_lo, v_hi = self.velocity_bounds(pos)
+        ok_arm = (np.all((pos >= np.minimum(self.q_lo, q0) - 1e-9) & (pos <= np.maximum(self.q_hi, q0) + 1e-9),
+                         axis=(1, 2))
+                  & np.all((vel >= np.minimum(v_lo, v0) - 1e-9) & (vel <= np.maximum(v_hi, v0) + 1e-9), axis=(1, 2)))
+        ok = ok_dyn & ok_arm
+        cands = [n for n, good in zip(self.ladder, ok, strict=True) if good]
+        if not cands:  # give up acceleration/jerk before positions/velocities; else the least travel
+            cands = ([n for n, good in zip(self.ladder, ok_arm, strict=True) if good]
+                     or [next((n for n, good in zip(self.ladder, ok_dyn, strict=True) if good), self.ladder[0])])
         # the object, at the knots and mid-knots (2n tray states per check): start near the duration
         # a point mass needs (peak deceleration 1.5 |v| / T of the tray speed at the start, at the
         # friction bound), then the shortest safe one with growing strides
@@ -151,3 +179,8 @@ class BrakingTail:
         fn = (f * n).sum(-1)
         ft = torch.sqrt(torch.clamp((f * f).sum(-1) - fn * fn, min=0.0))
         return (fn <= 0.0) | (ft > self.cfg.mu * fn)
+
+
+def _unbounded(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    inf = np.full(np.shape(q), np.inf)
+    return -inf, inf

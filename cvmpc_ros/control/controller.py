@@ -131,7 +131,8 @@ class WaiterController:
             model64 = FrictionConeModel(cone.model.obj, cone.model.cfg, dtype=torch.float64)
             violation, mu = model64.violation, model64.mu
         tail = BrakingTail(self.spec.braking, self.dt, np.asarray(lim.acceleration), np.asarray(lim.jerk),
-                           self.panda_tray_states, violation, mu)
+                           self.panda_tray_states, violation, mu, q_lower=self.safety.lo, q_upper=self.safety.hi,
+                           velocity_bounds=self.safety.velocity_bounds)
         return RollingPlanner(self, self.spec.rolling, tail)
 
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
