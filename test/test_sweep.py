@@ -278,3 +278,27 @@ def test_trained_models_once_per_distinct_setting(tmp_path: Path) -> None:
     ran, n = count_episodes(spec=spec, out=out)
     assert ran == ["train.obs=rot_lam=1"] and n == 1
     assert len(list((out / "_models").iterdir())) == 2
+
+
+def test_plots_heatmap_bars_and_lines(tmp_path: Path) -> None:
+    import matplotlib.image
+
+    from cvmpc_ros.evaluation.stats import wilson_interval
+    from cvmpc_ros.evaluation.sweep_plot import heatmap_grid, plot_sweep
+
+    def st(k: int, n: int) -> dict[str, Any]:
+        return {"rate": k / n, "ci95": list(wilson_interval(k, n))}
+
+    two = [({"members": m, "lam": lam}, st(k, 20), "") for (m, lam), k in
+           zip([(10, 1.0), (10, 20.0), (80, 1.0), (80, 20.0)], [2, 5, 11, 19], strict=True)][:3]
+    rows, cols, grid = heatmap_grid(["members", "lam"], two)
+    assert rows == [10, 80] and cols == [1.0, 20.0]
+    assert grid[0, 0] == pytest.approx(10.0) and grid[0, 1] == pytest.approx(25.0)
+    assert grid[1, 0] == pytest.approx(55.0) and math.isnan(grid[1, 1])
+    heat = matplotlib.image.imread(plot_sweep(["members", "lam"], two, tmp_path / "h.png", "K x lambda"))
+    names = [({"controller": c}, st(k, 60), "") for c, k in (("cvmpc", 57), ("mpc-biased", 30), ("mpc-goal", 3))]
+    bars = matplotlib.image.imread(plot_sweep(["controller"], names, tmp_path / "b.png", "baselines"))
+    over_lam = [({"lam": x}, st(k, 20), "") for x, k in ((20.0, 19), (1.0, 4))]
+    lines = matplotlib.image.imread(plot_sweep(["lam"], over_lam, tmp_path / "l.png", "lambda"))
+    for img in (heat, bars, lines):
+        assert img.ndim == 3 and img.shape[0] > 200 and img.shape[1] > 300 and img.std() > 0.01

@@ -22,6 +22,18 @@ def _label(v: Any) -> str:
     return str(v)
 
 
+def heatmap_grid(keys: Sequence[str], cells: Sequence[tuple[Mapping[str, Any], Mapping[str, Any], str]]
+                 ) -> tuple[list[Any], list[Any], np.ndarray]:
+    """(rows: the first key's values, columns: the second's, success [%] per (row, column); nan where
+    no cell) of cells over two grid keys, the values in their first-seen order."""
+    rows = list(dict.fromkeys(v[keys[0]] for v, _, _ in cells))
+    cols = list(dict.fromkeys(v[keys[1]] for v, _, _ in cells))
+    grid = np.full((len(rows), len(cols)), np.nan)
+    for v, s, _ in cells:
+        grid[rows.index(v[keys[0]]), cols.index(v[keys[1]])] = 100.0 * s["rate"]
+    return rows, cols, grid
+
+
 def plot_sweep(keys: Sequence[str], cells: Sequence[tuple[Mapping[str, Any], Mapping[str, Any], str]],
                path: str | Path, title: str) -> Path:
     """Plot ``cells`` — (grid values, :func:`~cvmpc_ros.evaluation.sweep.cell_stats`, name) each —
@@ -34,11 +46,7 @@ def plot_sweep(keys: Sequence[str], cells: Sequence[tuple[Mapping[str, Any], Map
 
     path = Path(path)
     if len(keys) == 2:
-        rows = list(dict.fromkeys(v[keys[0]] for v, _, _ in cells))
-        cols = list(dict.fromkeys(v[keys[1]] for v, _, _ in cells))
-        grid = np.full((len(rows), len(cols)), np.nan)
-        for v, s, _ in cells:
-            grid[rows.index(v[keys[0]]), cols.index(v[keys[1]])] = 100.0 * s["rate"]
+        rows, cols, grid = heatmap_grid(keys, cells)
         fig, ax = plt.subplots(figsize=(1.2 * len(cols) + 2.5, 0.8 * len(rows) + 2))
         im = ax.imshow(grid, vmin=0, vmax=100, cmap="viridis", origin="lower", aspect="auto")
         for r in range(len(rows)):
