@@ -199,6 +199,37 @@ def test_resume_runs_only_the_missing_cells(serial_sweep: tuple[Path, Path], tmp
     assert count_episodes(spec=load_sweep_spec(spec), out=part) == ([], 0)
 
 
+def test_interrupted_sweep_resumes(tmp_path: Path) -> None:
+    """A sweep stopped by Ctrl-C after its first cell leaves only complete cells; the rerun runs the rest."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    spec = write_spec(tmp_path, {**TINY, "grid": {"seed": [3, 4, 5, 6]}})
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "cvmpc_ros.cli.main", "sweep", str(spec), "--out", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not (out / "seed=3.json").is_file():
+            assert proc.poll() is None and time.monotonic() < deadline, "the sweep ended before its first cell"
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130 and "interrupted" in err
+    done = sorted(p.name for p in out.glob("*.json"))
+    assert "seed=3.json" in done and len(done) < 4  # stopped part-way, only whole cells
+    for f in out.glob("*.json"):
+        json.loads(f.read_text())
+    ran, n = count_episodes(spec=load_sweep_spec(spec), out=out)
+    assert ran == [f"seed={k}" for k in (3, 4, 5, 6) if f"seed={k}.json" not in done] and n == 2 * len(ran)
+    assert len(list(out.glob("*.json"))) == 4
+
+
 def test_ray_gives_the_pool_results(serial_sweep: tuple[Path, Path], tmp_path: Path) -> None:
     spec, out = serial_sweep
     pool, ray_out = tmp_path / "pool", tmp_path / "ray"
