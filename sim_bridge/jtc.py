@@ -239,7 +239,7 @@ class TrajectoryExecutor:
         ``not_before`` (not a JTC rule; a simulator's reset): a valid stamped trajectory whose first
         point lies before it was computed for the robot before it was moved, and is ignored
         (counted in ``stats.ignored``; returns False). It is not checked against ``now``: the clock
-        jumped at the reset (by up to ``sim_bridge.node.RESET_CLOCK_GRID``), so it usually ends
+        jumped at the reset (by up to ``sim_bridge.bridge.RESET_CLOCK_GRID``), so it usually ends
         before ``now`` — not a fault of its sender.
 
         Raises:

@@ -47,7 +47,7 @@ def register(sub: Any) -> None:
 
 #: [ns] a clock jump at least this large in a bag's joint states is the simulator's reset (at a reset
 #: that follows motion the bridge moves its clock to the next multiple of 100 s, at least
-#: ``sim_bridge.node.RESET_GAP``, 0.1 s, ahead)
+#: ``sim_bridge.bridge.RESET_GAP``, 0.1 s, ahead)
 RESET_JUMP_NS = 50_000_000
 
 
