@@ -3,7 +3,7 @@
 <package format="3">
   <name>cvmpc_ros</name>
   <version>0.1.0</version>
-  <description>Conservative Value MPC for the robot-waiter task on a Franka Panda: a ROS-free core (batched kinematics, sampling MPC, value ensembles), a MuJoCo sim bridge and thin rclpy nodes.</description>
+  <description>Conservative Value MPC for the robot-waiter task on a Franka arm (Panda or FR3): a ROS-free core (batched kinematics, sampling MPC, value ensembles), a MuJoCo sim bridge and thin rclpy nodes.</description>
   <maintainer email="cvmpc@example.com">cvmpc_ros developers</maintainer>
   <license>BSD-3-Clause</license>
 

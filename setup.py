@@ -48,7 +48,7 @@ setup(
     zip_safe=True,
     maintainer="cvmpc_ros developers",
     maintainer_email="cvmpc@example.com",
-    description="Conservative Value MPC for the robot-waiter task on a Franka Panda.",
+    description="Conservative Value MPC for the robot-waiter task on a Franka arm (Panda or FR3).",
     license="BSD-3-Clause",
     python_requires=">=3.10",
     entry_points={"console_scripts": CONSOLE_SCRIPTS},

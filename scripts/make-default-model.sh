@@ -13,18 +13,25 @@
 # Writes config/models/cvmpc_cube (value ensemble, controllers 'cvmpc' / 'cvmpc-pwp') and
 # config/models/learned_cost_cube (one-step cost ensemble, 'mpc-learned-cost').
 # About 11 min collection + 2 x 3 min training on a 2-core CPU.
+# ROBOT=fr3 scripts/make-default-model.sh [WORK]: the same recipe on the FR3 profile, into
+# config/models/cvmpc_cube_fr3 and learned_cost_cube_fr3 (`--model` for the cvmpc controllers).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$ROOT"
 "$ROOT/scripts/ensure-venv.sh"
 WORK="${1:-$(mktemp -d)}"
 C="$ROOT/.venv/bin/cvmpc"
-"$C" collect "$WORK/demos_center" --episodes 50 --object cube --seed 0 --mu-max 1.0 --workers 2
-"$C" collect "$WORK/demos_left" --episodes 50 --object cube --start left --seed 1 --mu-max 1.0 --workers 2
-"$C" collect "$WORK/demos_hasty" --episodes 30 --object cube --seed 2 --mu-max 1.0 --workers 2 \
+ROBOT="${ROBOT:-panda}"
+SUFFIX=""
+[[ "$ROBOT" != panda ]] && SUFFIX="_$ROBOT"
+R=(--robot "$ROBOT")
+"$C" collect "$WORK/demos_center" "${R[@]}" --episodes 50 --object cube --seed 0 --mu-max 1.0 --workers 2
+"$C" collect "$WORK/demos_left" "${R[@]}" --episodes 50 --object cube --start left --seed 1 --mu-max 1.0 \
+  --workers 2
+"$C" collect "$WORK/demos_hasty" "${R[@]}" --episodes 30 --object cube --seed 2 --mu-max 1.0 --workers 2 \
   --controller config/controllers/_demonstrator-hasty.yaml
 "$C" label "$WORK/demos_center" "$WORK/demos_left" "$WORK/demos_hasty" -o "$WORK/cube.npz" --force
-"$C" train "$WORK/cube.npz" -o config/models/cvmpc_cube --obs vel_acc_rot --ensemble 80 --seed 0 --force
-"$C" train "$WORK/cube.npz" -o config/models/learned_cost_cube --obs vel_acc_rot --ensemble 80 --seed 0 \
+"$C" train "$WORK/cube.npz" -o "config/models/cvmpc_cube$SUFFIX" --obs vel_acc_rot --ensemble 80 --seed 0 --force
+"$C" train "$WORK/cube.npz" -o "config/models/learned_cost_cube$SUFFIX" --obs vel_acc_rot --ensemble 80 --seed 0 \
   --target cost --force
 echo "demonstrations and dataset in $WORK"

@@ -27,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="cvmpc",
         description=(
-            "Conservative Value MPC for the robot-waiter task on a Franka Panda. "
+            "Conservative Value MPC for the robot-waiter task on a Franka arm (Panda or FR3). "
             "Run 'cvmpc SUBCOMMAND --help' for each job's options."
         ),
     )
