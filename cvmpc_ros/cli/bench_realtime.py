@@ -10,7 +10,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from cvmpc_ros.nodes.realtime_bench import PERIOD_LIMIT_MS  # no rclpy at import
+from cvmpc_ros.cli.robot_option import add_robot_argument
+from cvmpc_ros.evaluation.realtime import PERIOD_LIMIT_MS  # no rclpy at import
 
 
 def register(sub: Any) -> None:
@@ -28,7 +29,8 @@ def register(sub: Any) -> None:
             "run in lockstep in this process (run_goal_sequence) and the difference; the median / p95 "
             "/ max period between the controller's joint_command messages arriving in this process "
             f"(target: p95 <= {PERIOD_LIMIT_MS:g} ms), the controller's step times, the bridge's "
-            "JTC counters and the CPU shares."
+            "JTC counters and the CPU shares. --robot runs both nodes and the lockstep reference on that "
+            "robot profile (the goals are drawn from its start)."
         ),
     )
     p.add_argument("--goals", type=int, default=10, help="number of goals (default 10)")
@@ -39,6 +41,7 @@ def register(sub: Any) -> None:
                    help="control periods at rest at the goal that count as reached (as cvmpc eval: 5)")
     p.add_argument("--controller", default="mpc-friction", help="controller name (default mpc-friction)")
     p.add_argument("--object", default="cube", help="object name (default cube)")
+    add_robot_argument(p)
     p.add_argument("--relay", action="store_true",
                    help="start command_relay between controller and bridge (the controller's joint_command "
                         "remapped to joint_command_in)")
