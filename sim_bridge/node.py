@@ -1,13 +1,10 @@
-"""``sim_bridge``: the ROS 2 node that owns the MuJoCo simulator of the waiter scene.
+"""``sim_bridge``: the ROS 2 node that owns the MuJoCo simulator of the waiter scene, playing the
+robot and its Jazzy ``joint_trajectory_controller`` (:class:`sim_bridge.jtc.TrajectoryExecutor`).
 
-It plays the real Panda (or FR3) and its ``joint_trajectory_controller``: it executes the
-``joint_command`` trajectories exactly as a stock ROS 2 Jazzy JTC does
-(:class:`sim_bridge.jtc.TrajectoryExecutor`), and publishes the measured joint state, the robot
-clock and the ground truth of the tray and the object. The logic (the robot clock and ``~/reset``'s
-clock grid, real-time and lockstep stepping, what is published when) is :mod:`sim_bridge.bridge`'s;
-this file declares the parameters, wires topics (all reliable, keep-last depth 10), the real-time
-thread and the service, converts messages and logs JTC's rejections (a new kind always, repeats
-throttled). Interfaces: :data:`HELP` (``sim_bridge --help``) and ``config/sim_bridge.yaml``.
+The logic (the robot clock and ``~/reset``'s clock grid, real-time and lockstep stepping, what is
+published when) is :mod:`sim_bridge.bridge`'s; this file declares the parameters, wires the topics
+(all reliable, keep-last depth 10), the real-time thread and the service, converts messages and logs
+JTC's rejections (a new kind always, repeats throttled). Interfaces: :data:`HELP` (``--help``).
 """
 
 from __future__ import annotations
@@ -91,9 +88,8 @@ PARAMS: tuple[tuple[Any, ...], ...] = (
 def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
     from rclpy.utilities import remove_ros_args
 
-    parser = argparse.ArgumentParser(
-        prog="sim_bridge", description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
+    parser = argparse.ArgumentParser(prog="sim_bridge", description=HELP,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     return parser.parse_args(remove_ros_args(["sim_bridge", *argv])[1:])
 
 
@@ -135,13 +131,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             self.core = BridgeCore(sim, cfg, wall=time.monotonic())
             self.rejections = RejectionLog()
 
-            self.pub_js = self.create_publisher(JointState, "/joint_states", qos)
-            self.pub_clock = self.create_publisher(ClockMsg, "/clock", qos)
-            self.pub_tray = self.create_publisher(PoseStamped, "/sim/tray_pose", qos)
-            self.pub_obj = self.create_publisher(PoseStamped, "/sim/object_pose", qos)
-            self.pub_slip = self.create_publisher(Float64, "/sim/slip", qos)
-            self.pub_markers = self.create_publisher(MarkerArray, "/sim/markers", qos)
-            self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
+            self.pub = {topic: self.create_publisher(kind, topic, qos) for kind, topic in (
+                (JointState, "/joint_states"), (ClockMsg, "/clock"), (PoseStamped, "/sim/tray_pose"),
+                (PoseStamped, "/sim/object_pose"), (Float64, "/sim/slip"), (MarkerArray, "/sim/markers"),
+                (DiagnosticArray, "/diagnostics"))}
             self.create_subscription(JointTrajectory, "joint_command", self.on_command, qos)
             self.create_subscription(PoseStamped, "/goal_pose", self.on_goal, qos)
             self.create_service(Trigger, "~/reset", self.on_reset)
@@ -165,15 +158,15 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             t = cv.sec_to_time(pub.stamp)
             res = pub.res
             if pub.clock:
-                self.pub_clock.publish(ClockMsg(clock=t))
-            self.pub_js.publish(cv.to_joint_state(res.q, res.dq, t, self.core.names, effort=res.tau))
+                self.pub["/clock"].publish(ClockMsg(clock=t))
+            self.pub["/joint_states"].publish(cv.to_joint_state(res.q, res.dq, t, self.core.names, effort=res.tau))
             if pub.truth:
-                self.pub_tray.publish(cv.to_pose_stamped(res.tray_pos, res.tray_quat, "world", t))
-                self.pub_obj.publish(cv.to_pose_stamped(res.object_pos, res.object_quat, "tray", t))
-                self.pub_slip.publish(Float64(data=float(res.slip)))
+                self.pub["/sim/tray_pose"].publish(cv.to_pose_stamped(res.tray_pos, res.tray_quat, "world", t))
+                self.pub["/sim/object_pose"].publish(cv.to_pose_stamped(res.object_pos, res.object_quat, "tray", t))
+                self.pub["/sim/slip"].publish(Float64(data=float(res.slip)))
             if pub.markers:
                 specs = [cv.MarkerSpec(*m) for m in self.core.markers()]
-                self.pub_markers.publish(cv.to_marker_array(
+                self.pub["/sim/markers"].publish(cv.to_marker_array(
                     specs, "world", t, "sim_bridge", delete_ids=() if self.core.goal is not None else (GOAL_ID,)))
 
         def step(self, step: Callable[[], Publication | None]) -> None:
@@ -189,7 +182,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
         def publish_diagnostics(self) -> None:
             with self.lock:
                 values, stamp = self.core.diagnostic_values(), cv.sec_to_time(self.core.now())
-            self.pub_diag.publish(cv.to_diagnostic_array(
+            self.pub["/diagnostics"].publish(cv.to_diagnostic_array(
                 f"{self.get_name()}: simulated robot", "ok", "running", values,
                 stamp=stamp, hardware_id=f"{self.core.sim.panda_cfg.name}-sim"))
 
