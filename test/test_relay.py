@@ -18,6 +18,7 @@ import pytest
 from ros_helpers import domain_id, ros_client, spin_until, start_node, stop
 
 from cvmpc_ros.errors import ConfigError
+from cvmpc_ros.evaluation.network import MAX_RECEIPT_AGE, RelayQueue, receipt_time
 from cvmpc_ros.nodes.processes import node_command
 from cvmpc_ros.nodes.relay_node import RelaySchedule
 
@@ -42,6 +43,57 @@ def test_schedule_drops_every_nth_and_repeats_its_delays() -> None:
     for bad in ((-0.001, 5), (float("nan"), 5), (float("inf"), 5), (0.008, -1)):
         with pytest.raises(ConfigError):
             RelaySchedule(bad[0], int(bad[1]), seed=0)
+
+
+def test_queue_sends_by_due_time_and_counts_drops_reorders_and_lateness() -> None:
+    """On a fake clock: each message is due at its receipt plus its seeded delay, the earliest leaves
+    first even if it came later (reordered), every n-th is dropped; the counters and the lateness
+    percentiles are the diagnostics'."""
+    sched = RelaySchedule(0.05, 3, seed=1)
+    q = RelayQueue(sched, late_window=4)
+    assert q.next_due() is None and len(q) == 0
+    ref = RelaySchedule(0.05, 3, seed=1)
+    delays = [ref.next() for _ in range(6)]
+    kept = []
+    for k, delay in enumerate(delays):  # a message every 10 ms
+        assert q.push(f"m{k}".encode(), 0.01 * k) == (delay is not None)
+        if delay is not None:
+            kept.append((0.01 * k + delay, k))
+    assert (q.received, q.dropped, len(q)) == (6, 2, 4)
+    assert q.next_due() == min(kept)[0]
+    order = []
+    while len(q):
+        due, seq, data = q.pop()
+        assert data == f"m{seq}".encode()
+        q.sent(due, seq, due + 0.001 * (seq + 1))  # each leaves (seq + 1) ms late
+        order.append(seq)
+    assert order == [seq for _, seq in sorted(kept)]
+    assert q.reordered == sum(1 for i, s in enumerate(order) if s < max(order[:i], default=-1)) > 0
+    diag = q.diagnostic_values()
+    assert [diag[k] for k in ("received", "forwarded", "dropped", "pending", "drop_every")] == [6, 4, 2, 0, 3]
+    assert diag["max_delay_ms"] == 50.0
+    worst = max(1.0 * (s + 1) for s in order)
+    assert diag["send_late_ms_max"] == pytest.approx(worst) and diag["send_late_ms_p95"] == diag["send_late_ms_max"]
+    assert RelayQueue(RelaySchedule(0.0, 0, 0)).diagnostic_values()["send_late_ms_p95"] == 0.0
+
+
+def test_queue_counts_a_reordering_when_a_later_message_leaves_first() -> None:
+    q = RelayQueue(RelaySchedule(0.0, 0, seed=0))  # no delay: due at receipt
+    q.push(b"a", 1.0)
+    q.push(b"b", 0.5)  # received later (seq 1) but its receipt stamp is earlier
+    first, second = q.pop(), q.pop()
+    assert (first[1], second[1]) == (1, 0)
+    q.sent(first[0], first[1], 1.0)
+    q.sent(second[0], second[1], 1.0)
+    assert q.reordered == 1 and q.forwarded == 2
+
+
+def test_receipt_time_trusts_the_middleware_stamp_up_to_its_age_limit() -> None:
+    now, sys_now = 100.0, 1_700_000_000.0
+    assert receipt_time(now, 0, sys_now) == now, "no stamp: now"
+    assert receipt_time(now, int((sys_now - 0.004) * 1e9), sys_now) == pytest.approx(now - 0.004, abs=1e-6)
+    assert receipt_time(now, int((sys_now - 1.0) * 1e9), sys_now) == pytest.approx(now - MAX_RECEIPT_AGE)
+    assert receipt_time(now, int((sys_now + 1.0) * 1e9), sys_now) == now, "never in the future"
 
 
 @pytest.mark.ros

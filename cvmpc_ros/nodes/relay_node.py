@@ -13,22 +13,24 @@ forwarded as received (serialized bytes, never decoded). A message is never held
 earlier one: with delays that differ by more than the spacing of the messages, they may leave in
 another order than they came — as on a real network (with the controller's 20 ms period and delays
 under 20 ms this cannot happen). ``/diagnostics`` (1 Hz) counts what was received, forwarded,
-dropped and reordered, and how late after its due time each message actually left.
+dropped and reordered, and how late after its due time each message actually left. The schedule,
+the queue and the counters are :mod:`cvmpc_ros.evaluation.network`'s (ROS-free); this file wires
+them to the topics and the sender thread.
 """
 
 from __future__ import annotations
 
 import argparse
-import heapq
-import random
 import sys
 import threading
 import time
-from collections import deque
 from collections.abc import Sequence
 from typing import Any
 
+from cvmpc_ros.evaluation.network import RelaySchedule  # re-exported: its old home
 from cvmpc_ros.nodes.runtime import spin_node
+
+__all__ = ["HELP", "RelaySchedule", "main"]
 
 HELP = """\
 The network / robot PC hop between the controller and the robot, emulated (node name
@@ -64,36 +66,6 @@ def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
     return parser.parse_args(remove_ros_args(["command_relay", *argv])[1:])
 
 
-class RelaySchedule:
-    """Which messages go, and when (ROS-free): the seeded delay of each and the drops.
-
-    Args:
-        max_delay: [s] the delays are uniform in [0, max_delay].
-        drop_every: every n-th message (1-based) is dropped; 0: none.
-        seed: of the delays (message n always gets the n-th draw, dropped or not).
-    """
-
-    def __init__(self, max_delay: float, drop_every: int, seed: int):
-        from cvmpc_ros.errors import ConfigError
-
-        if not 0.0 <= max_delay < float("inf"):
-            raise ConfigError(f"must be a finite number >= 0, got {max_delay}", field="max_delay")
-        if drop_every < 0:
-            raise ConfigError(f"must be >= 0 (0: drop none), got {drop_every}", field="drop_every")
-        self.max_delay = float(max_delay)
-        self.drop_every = int(drop_every)
-        self._rng = random.Random(seed)
-        self.n = 0  #: messages seen
-
-    def next(self) -> float | None:
-        """The delay [s] of the next message, or None: it is dropped."""
-        self.n += 1
-        delay = self._rng.uniform(0.0, self.max_delay)
-        if self.drop_every and self.n % self.drop_every == 0:
-            return None
-        return delay
-
-
 def _run_node(ros_argv: list[str]) -> int:
     from diagnostic_msgs.msg import DiagnosticArray
     from rcl_interfaces.msg import ParameterDescriptor
@@ -103,6 +75,7 @@ def _run_node(ros_argv: list[str]) -> int:
     from trajectory_msgs.msg import JointTrajectory
 
     from cvmpc_ros.errors import ConfigError
+    from cvmpc_ros.evaluation.network import RelayQueue, receipt_time
     from cvmpc_ros.nodes.conversions import sec_to_time, to_diagnostic_array
 
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
@@ -123,14 +96,9 @@ def _run_node(ros_argv: list[str]) -> int:
                 if isinstance(v, bool) or not isinstance(v, kinds):
                     raise ConfigError(f"must be {'a number' if float in kinds else 'an integer'}, got {v!r}",
                                       field=name)
-            self.schedule = RelaySchedule(float(max_delay), drop_every, seed)
-
-            self.cv = threading.Condition()
-            self.queue: list[tuple[float, int, bytes]] = []  #: heap of (due monotonic time [s], seq, message)
+            self.queue = RelayQueue(RelaySchedule(float(max_delay), drop_every, seed))
+            self.cv = threading.Condition()  #: guards the queue; the sender thread waits on it
             self.running = True
-            self.received = self.forwarded = self.dropped = self.reordered = 0
-            self.last_sent_seq = -1
-            self.late_ms: deque[float] = deque(maxlen=500)  #: how late after its due time each message left
 
             self.pub = self.create_publisher(JointTrajectory, "joint_command", qos)
             self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos)
@@ -146,30 +114,22 @@ def _run_node(ros_argv: list[str]) -> int:
                 f"(seed {seed}), " + (f"dropping every {drop_every}th message" if drop_every else "dropping none"))
 
         def on_message(self, data: bytes, info: Any) -> None:  # two arguments: rclpy passes the message info
-            now = time.monotonic()
             # the middleware's receipt time (system clock, taken by the DDS receive thread) rather than
             # this callback's: the relay's own executor latency is not part of the emulated delay
-            rx = int(info.get("received_timestamp", 0))
-            t_rx = min(now, max(now - 0.05, now - (time.time() - rx * 1e-9))) if rx > 0 else now
+            t_rx = receipt_time(time.monotonic(), int(info.get("received_timestamp", 0)), time.time())
             with self.cv:
-                seq = self.received
-                self.received += 1
-                delay = self.schedule.next()
-                if delay is None:
-                    self.dropped += 1
-                    return
-                heapq.heappush(self.queue, (t_rx + delay, seq, bytes(data)))
-                self.cv.notify()
+                if self.queue.push(data, t_rx):
+                    self.cv.notify()
 
         def send_loop(self) -> None:
             """The sender thread: sleep until the earliest due time, send, repeat."""
             while True:
                 with self.cv:
-                    while self.running and (not self.queue or self.queue[0][0] > time.monotonic()):
-                        self.cv.wait(None if not self.queue else self.queue[0][0] - time.monotonic())
+                    while self.running and ((due := self.queue.next_due()) is None or due > time.monotonic()):
+                        self.cv.wait(None if due is None else due - time.monotonic())
                     if not self.running:
                         return
-                    due, seq, data = heapq.heappop(self.queue)
+                    due, seq, data = self.queue.pop()
                 try:
                     self.pub.publish(data)
                 except Exception as exc:  # the context went away under the publisher (Ctrl-C)
@@ -177,13 +137,9 @@ def _run_node(ros_argv: list[str]) -> int:
                         return
                     self.get_logger().error(f"forwarding failed: {exc!r}", throttle_duration_sec=1.0)
                     continue
-                late = (time.monotonic() - due) * 1e3
+                now = time.monotonic()
                 with self.cv:
-                    self.forwarded += 1
-                    self.late_ms.append(late)
-                    if seq < self.last_sent_seq:
-                        self.reordered += 1
-                    self.last_sent_seq = max(self.last_sent_seq, seq)
+                    self.queue.sent(due, seq, now)
 
         def stop(self) -> None:
             with self.cv:
@@ -193,14 +149,7 @@ def _run_node(ros_argv: list[str]) -> int:
 
         def publish_diagnostics(self) -> None:
             with self.cv:
-                late = sorted(self.late_ms)
-                values: dict[str, object] = {
-                    "received": self.received, "forwarded": self.forwarded, "dropped": self.dropped,
-                    "reordered": self.reordered, "pending": len(self.queue),
-                    "max_delay_ms": self.schedule.max_delay * 1e3, "drop_every": self.schedule.drop_every,
-                    "send_late_ms_p95": late[min(len(late) - 1, int(0.95 * len(late)))] if late else 0.0,
-                    "send_late_ms_max": late[-1] if late else 0.0,
-                }
+                values = self.queue.diagnostic_values()
             self.pub_diag.publish(to_diagnostic_array(
                 f"{self.get_name()}: network", "ok", "relaying", values,
                 stamp=sec_to_time(time.time()), hardware_id="network"))
