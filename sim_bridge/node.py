@@ -247,15 +247,9 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point (``ros2 run cvmpc_ros sim_bridge`` / ``python -m sim_bridge.node``).
-
-    Args:
-        argv: command-line arguments without the program name (default ``sys.argv[1:]``),
-            ROS arguments (``--ros-args ...``) included.
-
-    Returns:
-        0, or 2 for a bad parameter (one line on stderr).
-    """
+    """Entry point (``ros2 run cvmpc_ros sim_bridge`` / ``python -m sim_bridge.node``): ``argv`` without the
+    program name (default ``sys.argv[1:]``), ROS arguments included; returns 0, or 2 for a bad parameter
+    (one line on stderr)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parse_args(argv)  # --help exits here, before rclpy.init
     return _run_node(args, ["sim_bridge", *argv])
