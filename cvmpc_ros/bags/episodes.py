@@ -9,6 +9,7 @@ import numpy as np
 from cvmpc_ros.bags.format import EVENT_SLIP, EVENT_TOPIC, TRAY_TOPICS
 from cvmpc_ros.bags.reader import BagContents
 from cvmpc_ros.bags.writer import BagError
+from cvmpc_ros.evaluation.metrics import SLIP_LIMIT, failure_of
 from cvmpc_ros.rotations import quat_wxyz_to_rotation
 
 
@@ -56,14 +57,15 @@ def tray_states(contents: BagContents) -> tuple[np.ndarray, np.ndarray]:
     return np.array(stamps, dtype=np.int64), out
 
 
-def sim_slip_time(contents: BagContents, limit: float = 0.02) -> int | None:
-    """Log time [ns] of the first /sim/slip above ``limit`` [m] (ground truth), or None."""
+def sim_slip_time(contents: BagContents, limit: float = SLIP_LIMIT) -> int | None:
+    """Log time [ns] of the first /sim/slip above ``limit`` [m] (ground truth), or None: the episode
+    judge's slip failure (:func:`~cvmpc_ros.evaluation.metrics.failure_of`) fed the bridge's slip."""
     msgs = contents.topic("/sim/slip")
     if not msgs:
         raise BagError("has no /sim/slip messages: use --source operator for recorded demonstrations",
                        contents.path)
     for m in msgs:
-        if float(m.decode().data) > limit:
+        if failure_of(float(m.decode().data), slip_limit=limit):
             return m.log_time_ns
     return None
 

@@ -92,8 +92,10 @@ def summarize_bag(path: Path, time_limit: float = 8.0, robot: str = "panda") -> 
     """Per-goal figures from a recorded episode, from the simulator's ground truth alone
     (/joint_states, /sim/tray_pose, /sim/object_pose) on the robot clock of their stamps.
 
-    The goal is judged as the demonstrator judges it (reached: the tray within 2 cm of the goal
-    and at rest, ||[v; w]|| < 0.02 between consecutive poses, for 5 poses — or until the bag ends:
+    The goal is judged as the demonstrator judges it, by the episode judge
+    (:meth:`cvmpc_ros.evaluation.metrics.Settling.judge`) fed one period per tray pose (reached: the
+    tray within 2 cm of the goal and at rest, ||[v; w]|| < 0.02 between consecutive poses, for 5
+    poses — or until the bag ends:
     the demonstrator stops the bag at the streak's last pose and the recorder may take the stop
     before it has written the last poses; slip: the object more than 2 cm from where the reset put
     it on the tray; timeout: ``time_limit`` [s]), timed from the episode's reset
@@ -104,8 +106,8 @@ def summarize_bag(path: Path, time_limit: float = 8.0, robot: str = "panda") -> 
     the controller it had matched yet, nor on where the bag ended.
     """
     from cvmpc_ros.bags.reader import read_bag
-    from cvmpc_ros.evaluation.metrics import SLIP_LIMIT, Settling
-    from cvmpc_ros.nodes.demonstrator_node import tray_speed
+    from cvmpc_ros.demos.monitor import tray_speed
+    from cvmpc_ros.evaluation.metrics import REACHED, SLIP, Settling
     from cvmpc_ros.robot.config import load_robot_config
     from cvmpc_ros.rotations import quat_wxyz_to_rotation
     from sim_bridge.simulator import Simulator, load_simulator_config
@@ -152,16 +154,16 @@ def summarize_bag(path: Path, time_limit: float = 8.0, robot: str = "panda") -> 
     slip = np.array([slip_at.get(int(k), math.nan) for k in ns])
     settling, outcome, end, i_streak = Settling(), "", len(ns), 0
     for i in range(len(ns)):
-        if slip[i] > SLIP_LIMIT:
-            outcome, end = "slip", i + 1
+        # the first pose has no speed (nan: never at rest, the streak stays empty)
+        speed_i = math.nan if i == 0 else tray_speed(t[i] - t[i - 1], p[i - 1], quat[i - 1], p[i], quat[i])
+        verdict = settling.judge(float(dist[i]), speed_i, float(t[i]), float(slip[i]))
+        if verdict == SLIP:
+            outcome, end = SLIP, i + 1
             break
-        if i > 0:
-            speed_i = tray_speed(t[i] - t[i - 1], p[i - 1], quat[i - 1], p[i], quat[i])
-            done = settling.update(float(dist[i]), speed_i, float(t[i]))
-            i_streak = i if settling.at_rest == 1 else i_streak
-            if done:
-                outcome = "reached"
-                break
+        i_streak = i if settling.at_rest == 1 else i_streak
+        if verdict == REACHED:
+            outcome = REACHED
+            break
         if t[i] >= time_limit:
             outcome, end = "timeout", i + 1
             break
@@ -169,7 +171,7 @@ def summarize_bag(path: Path, time_limit: float = 8.0, robot: str = "panda") -> 
         # the bag ended in the at-rest streak: the demonstrator stopped it at the streak's last pose,
         # and the recorder may take the stop before writing the last poses
         outcome = "reached"
-    if outcome == "reached":
+    if outcome == REACHED:
         end = i_streak + 1  # the figures end where the streak starts (the bag always has it)
     t, p, dist, slip = t[:end], p[:end], dist[:end], slip[:end]
     tilt = np.array([np.degrees(np.arccos(np.clip(quat_wxyz_to_rotation(*w)[2, 2], -1, 1))) for w in quat[:end]])

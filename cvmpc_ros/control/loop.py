@@ -21,6 +21,7 @@ import numpy as np
 from cvmpc_ros.control.joint_trajectory import JointTrajectory
 from cvmpc_ros.control.motion_bounds import MotionBounds
 from cvmpc_ros.control.rolling import RollingPlanner
+from cvmpc_ros.evaluation.metrics import GOAL_TOLERANCE, REST_TOLERANCE, at_goal_at_rest
 
 #: Status codes of the diagnostics.
 IDLE = "idle"
@@ -40,8 +41,9 @@ class LoopConfig:
     receive_timeout: float = 1.0  #: [s] sync: steady time without an answer to a command: stale
     sync: bool = False  #: lockstep: a step per new joint state
     world_frame: str = "world"
-    goal_tolerance: float = 0.02  #: [m] reached: commanded tray within this of the goal
-    rest_tolerance: float = 0.02  #: [-] reached: ||[v; w]|| of the commanded tray below this
+    #: [m] reached: commanded tray within this of the goal (:func:`~cvmpc_ros.evaluation.metrics.at_goal_at_rest`)
+    goal_tolerance: float = GOAL_TOLERANCE
+    rest_tolerance: float = REST_TOLERANCE  #: [-] reached: ||[v; w]|| of the commanded tray below this
     #: enabled from the start (the simulation); False: disabled until ``set_enabled(True)`` (the real arm)
     start_enabled: bool = True
     #: a halt (stale or invalid state, a limit) also disables: motion resumes only after
@@ -365,7 +367,10 @@ class ControlLoop:
             assert self.goal is not None
             self.dist = float(np.linalg.norm(tk.p - self.goal))
             speed = math.hypot(float(np.linalg.norm(tk.v)), float(np.linalg.norm(tk.w)))
-            if self.dist < self.cfg.goal_tolerance and speed < self.cfg.rest_tolerance:
+            # the episode judge's test of one period, fed the *commanded* tray (the newest knot), not the
+            # simulated or measured one, and without the at-rest streak: the status says what the plan
+            # does now; whether the goal was reached is for the evaluation (GoalJudge) or the demonstrator
+            if at_goal_at_rest(self.dist, speed, self.cfg.goal_tolerance, self.cfg.rest_tolerance):
                 self._set_motion(REACHED, f"tray within {self.dist * 1e3:.1f} mm of the goal, at rest")
             elif self.motion == REACHED:
                 self._set_motion(MOVING, "driving to the goal")

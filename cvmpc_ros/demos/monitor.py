@@ -3,7 +3,10 @@
 In simulation the demonstrator watches the ground truth: the tray pose (``/sim/tray_pose``) and the
 object's displacement (``/sim/slip``). On the real robot there is no ground truth: the tray comes
 from forward kinematics of the measured joint states (:mod:`cvmpc_ros.demos.operator`) and a slip
-only from the operator's mark. :class:`EpisodeMonitor` takes either and decides the outcome.
+only from the operator's mark. :class:`EpisodeMonitor` takes either and decides the outcome by the
+episode judge of the evaluation (:mod:`cvmpc_ros.evaluation.metrics`: its thresholds, the at-rest
+streak :class:`~cvmpc_ros.evaluation.metrics.Settling`, the slip failure
+:func:`~cvmpc_ros.evaluation.metrics.failure_of`).
 """
 
 from __future__ import annotations
@@ -13,7 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-REACHED, SLIP, TIMEOUT, STALLED = "reached", "slip", "timeout", "stalled"
+from cvmpc_ros.evaluation import metrics
+from cvmpc_ros.evaluation.metrics import GOAL_TOLERANCE, REST_TOLERANCE, SLIP_LIMIT, Settling, failure_of
+
+REACHED, SLIP = metrics.REACHED, metrics.SLIP  #: the judge's words
+TIMEOUT, STALLED = "timeout", "stalled"
 HALTED, REJECTED = "halted", "rejected"  #: the controller reported halted-* / rejected-goal
 
 
@@ -35,12 +42,17 @@ class EpisodeMonitor:
     controller halted after it started moving: a lockstep simulation then waits for ever) or
     REJECTED (it rejected the goal). An operator's mark still turns a REACHED or TIMEOUT episode
     into SLIP until :meth:`close` (a human reacts late).
+
+    The judge is fed the tray states it is given, one per stamp: a period of the at-rest streak is
+    one tray state (``settle_steps`` of them; the time is the streak's first stamp), the speed that
+    of the state (measured) or between consecutive poses (ground truth); the slip is the newest
+    ground-truth reading (once armed).
     """
 
     goal: np.ndarray
-    goal_tolerance: float = 0.02  #: [m]
-    rest_tolerance: float = 0.02  #: [-] ||[v; w]|| (m/s, rad/s)
-    slip_limit: float = 0.02  #: [m]
+    goal_tolerance: float = GOAL_TOLERANCE  #: [m]
+    rest_tolerance: float = REST_TOLERANCE  #: [-] ||[v; w]|| (m/s, rad/s)
+    slip_limit: float = SLIP_LIMIT  #: [m]
     time_limit: float = 8.0  #: [s] on the stamps
     settle_steps: int = 5  #: consecutive states at the goal and at rest
 
@@ -49,8 +61,7 @@ class EpisodeMonitor:
         self.outcome = ""
         self.t0: float | None = None
         self.t_last = 0.0
-        self.reached_at: float | None = None
-        self.at_rest = 0
+        self.settling = Settling(self.settle_steps, self.goal_tolerance, self.rest_tolerance)  #: the at-rest streak
         self.dist = math.inf
         self.slip_max = 0.0
         self.n_poses = 0
@@ -62,6 +73,16 @@ class EpisodeMonitor:
         self.reason = ""  #: the controller's reason for HALTED / REJECTED
 
     @property
+    def at_rest(self) -> int:
+        """Tray states in the current at-rest streak."""
+        return self.settling.at_rest
+
+    @property
+    def reached_at(self) -> float | None:
+        """[s] stamp of the streak's first tray state (None: no streak)."""
+        return self.settling.reached_at
+
+    @property
     def elapsed(self) -> float:
         """[s] stamp time since the first state."""
         return 0.0 if self.t0 is None else self.t_last - self.t0
@@ -70,11 +91,11 @@ class EpisodeMonitor:
         if self.outcome:
             return
         if not self._armed:  # a late reading from before the reset must not end the new episode
-            if float(slip) > self.slip_limit:
+            if failure_of(float(slip), slip_limit=self.slip_limit):
                 return
             self._armed = True
         self.slip_max = max(self.slip_max, float(slip))
-        if not self.outcome and self.slip_max > self.slip_limit:
+        if failure_of(self.slip_max, slip_limit=self.slip_limit):
             self.outcome = SLIP
 
     def on_mark(self) -> bool:
@@ -131,16 +152,9 @@ class EpisodeMonitor:
         if speed is None:
             return  # the first pose: no speed yet
         self.n_poses += 1
-        if self.dist < self.goal_tolerance and speed < self.rest_tolerance:
-            self.at_rest += 1
-            if self.reached_at is None:
-                self.reached_at = t
-            if self.at_rest >= self.settle_steps:
-                self.outcome = REACHED
-                return
-        else:
-            self.at_rest = 0
-            self.reached_at = None
+        if self.settling.update(self.dist, speed, t):
+            self.outcome = REACHED
+            return
         if self.elapsed >= self.time_limit:
             self.outcome = TIMEOUT
 

@@ -32,6 +32,7 @@ import numpy as np
 
 from cvmpc_ros.demos.monitor import REACHED, SLIP, STALLED, TIMEOUT, EpisodeMonitor, tray_speed
 from cvmpc_ros.errors import ConfigError, CvmpcError
+from cvmpc_ros.evaluation.metrics import GOAL_TOLERANCE, REST_TOLERANCE, SLIP_LIMIT
 
 SOURCES = ("sim", "operator")
 
@@ -52,10 +53,10 @@ class DemonstratorConfig:
     controller: str = "mpc-friction"  #: metadata
     robot: str = "panda"  #: robot profile (operator: forward kinematics, home)
     time_limit: float = 8.0  #: [s] robot time per episode
-    goal_tolerance: float = 0.02  #: [m]
-    rest_tolerance: float = 0.02  #: [-] ||[v; w]|| (m/s, rad/s)
+    goal_tolerance: float = GOAL_TOLERANCE  #: [m] the episode judge's (evaluation.metrics)
+    rest_tolerance: float = REST_TOLERANCE  #: [-] ||[v; w]|| (m/s, rad/s)
     settle_steps: int = 5
-    slip_limit: float = 0.02  #: [m] sim: ground-truth slip that ends an episode
+    slip_limit: float = SLIP_LIMIT  #: [m] sim: ground-truth slip that ends an episode
     mark_slip: bool = True  #: sim: mark a ground-truth slip in the bag
     wall_time_limit: float = 0.0  #: [s] per episode; <= 0: 10 x time_limit + 30
     service_timeout: float = 30.0  #: [s]

@@ -20,11 +20,12 @@ from cvmpc_ros.control.loop import ControlLoop, LoopConfig, Tick
 from cvmpc_ros.errors import InputError
 from cvmpc_ros.evaluation.metrics import (
     GOAL_TOLERANCE,
+    REACHED,
     REST_TOLERANCE,
-    SLIP_LIMIT,
     EpisodeResult,
     Settling,
     min_time_rest_to_rest,
+    succeeded,
 )
 from cvmpc_ros.objects import ObjectSpec
 from cvmpc_ros.robot.kinematics import TrayKinematics, tilt_angle
@@ -115,9 +116,11 @@ class LockstepRun:
 
 @dataclass
 class GoalJudge:
-    """One goal's ground-truth judgement, period by period (:meth:`observe`), as in the paper:
-    reached = the tray within GOAL_TOLERANCE of the goal and at rest for ``settle_steps`` periods;
-    failures: the slip (measured by the caller) > SLIP_LIMIT, tipped, fallen; else a timeout."""
+    """One goal's ground-truth judgement, period by period (:meth:`observe`), as in the paper, by
+    the episode judge (:meth:`~cvmpc_ros.evaluation.metrics.Settling.judge`) fed the *simulated*
+    tray at each control period's end: reached = the tray within GOAL_TOLERANCE of the goal and at
+    rest for ``settle_steps`` periods; failures, first: fallen, tipped, the slip (measured by the
+    caller) > SLIP_LIMIT; else a timeout."""
 
     goal: Any  #: (3,) [m]
     settle_steps: int = 5
@@ -158,18 +161,17 @@ class GoalJudge:
             for key, x in (("t", res.time - self.t_start), ("tilt_deg", tilt), ("speed", v),
                            ("slip_mm", slip * 1e3), ("dist", dist)):
                 self.trace[key].append(x)
-        if res.fallen or res.tipped or slip > SLIP_LIMIT:
-            self.failure = "fallen" if res.fallen else "tipped" if res.tipped else "slip"
-            return True
-        if self.settling.update(dist, float(np.hypot(v, w)), res.time - self.t_start):
-            self.failure = ""
-            return True
-        return False
+        verdict = self.settling.judge(dist, float(np.hypot(v, w)), res.time - self.t_start, slip,
+                                      tipped=bool(res.tipped), fallen=bool(res.fallen))
+        if not verdict:
+            return False
+        self.failure = "" if verdict == REACHED else verdict
+        return True
 
     def result(self, time_limit: float) -> EpisodeResult:
         reached = self.failure == ""
         return EpisodeResult(
-            goal=[float(x) for x in self.goal], success=reached and self.slip_max < SLIP_LIMIT, reached=reached,
+            goal=[float(x) for x in self.goal], success=succeeded(reached, self.slip_max), reached=reached,
             slip_m=self.slip_max,
             time_s=self.reached_at if reached and self.reached_at is not None else time_limit,
             alpha_max_deg=self.alpha_max, v_max=self.v_max, omega_max=self.w_max, failure=self.failure,

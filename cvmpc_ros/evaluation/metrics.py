@@ -1,6 +1,19 @@
 """The paper's metrics (Sec. V): success, and over successful episodes mean +- standard error of
 the maximum tilt angle, linear and angular tray speed; beside them the time to goal against the
-friction-limited minimum time of the goal (:func:`min_time_rest_to_rest`)."""
+friction-limited minimum time of the goal (:func:`min_time_rest_to_rest`).
+
+The episode judge lives here and only here: the thresholds (:data:`GOAL_TOLERANCE`,
+:data:`REST_TOLERANCE`, :data:`SLIP_LIMIT`), the at-goal-and-at-rest test of one period
+(:func:`at_goal_at_rest`), the failure and its precedence (:func:`failure_of`: fallen, tipped,
+slip over the limit), success (:func:`succeeded`) and the at-rest streak over time
+(:class:`Settling`, whose :meth:`Settling.judge` puts them together for one period). Every place
+that decides reached / slip / success uses them (``test/test_episode_judge.py`` lists them):
+``cvmpc eval`` and the goal sequences (:class:`~cvmpc_ros.evaluation.episode.GoalJudge`, fed the
+simulated tray), the real-time bench's goal watch, the demonstrator's monitor
+(:class:`~cvmpc_ros.demos.monitor.EpisodeMonitor`, fed ground-truth or measured tray states), the
+summary of a recorded bag (``cvmpc demo``), the labeling's ground-truth slip, and the control
+loop's ``reached`` status (fed the *commanded* tray state, one period, no streak).
+"""
 
 from __future__ import annotations
 
@@ -13,6 +26,39 @@ import numpy as np
 GOAL_TOLERANCE = 0.02  #: [m] tray within this of the goal
 REST_TOLERANCE = 0.02  #: [-] ||[v; w]|| below this (m/s and rad/s combined)
 SLIP_LIMIT = 0.02  #: [m] object displacement on the tray that fails an episode
+
+#: :func:`failure_of`'s failures, in their precedence
+FALLEN, TIPPED, SLIP = "fallen", "tipped", "slip"
+REACHED = "reached"  #: :meth:`Settling.judge`: the at-rest streak is complete
+
+
+def at_goal_at_rest(dist: float, speed: float, goal_tolerance: float = GOAL_TOLERANCE,
+                    rest_tolerance: float = REST_TOLERANCE) -> bool:
+    """One period's test of the paper's success criterion: the tray ``dist`` [m] from the goal,
+    strictly within ``goal_tolerance``, and at rest, its ``speed`` ||[v; w]|| (m/s and rad/s
+    combined) strictly below ``rest_tolerance``. Exactly at a tolerance is outside; nan is outside.
+
+    Which tray state it is fed is the caller's: the simulated one (evaluation, demonstrator in
+    simulation), the measured one (forward kinematics of the joint states: the real arm), or the
+    commanded one (the control loop's ``reached`` status)."""
+    return dist < goal_tolerance and speed < rest_tolerance
+
+
+def failure_of(slip: float, *, tipped: bool = False, fallen: bool = False, slip_limit: float = SLIP_LIMIT) -> str:
+    """The failure of a period: ``'fallen'``, else ``'tipped'``, else ``'slip'`` when ``slip`` [m]
+    (the object's displacement on the tray) exceeds ``slip_limit`` (a slip exactly at the limit, or
+    nan, does not fail); ``''`` when none."""
+    if fallen:
+        return FALLEN
+    if tipped:
+        return TIPPED
+    return SLIP if slip > slip_limit else ""
+
+
+def succeeded(reached: bool, slip_max: float, slip_limit: float = SLIP_LIMIT) -> bool:
+    """Success of a judged goal: reached, and the largest slip strictly below ``slip_limit``. (A goal
+    reached with a slip exactly at the limit did not fail (:func:`failure_of`) but is no success.)"""
+    return reached and slip_max < slip_limit
 
 
 def min_time_rest_to_rest(distance: float, a_max: float, v_max: float | None = None) -> float:
@@ -49,8 +95,15 @@ def min_time_rest_to_rest(distance: float, a_max: float, v_max: float | None = N
 
 @dataclass
 class Settling:
-    """The at-rest streak that makes a goal reached: the tray within ``goal_tolerance`` of the goal
-    and ||[v; w]|| below ``rest_tolerance`` for ``settle_steps`` consecutive control periods."""
+    """The at-rest streak that makes a goal reached: :func:`at_goal_at_rest` (the tray within
+    ``goal_tolerance`` of the goal and ||[v; w]|| below ``rest_tolerance``) for ``settle_steps``
+    consecutive periods; the goal's time is that of the streak's first period. A period outside
+    breaks the streak; the next one inside starts a new one (and a new time).
+
+    :meth:`update` is the streak alone; :meth:`judge` is one whole period of the episode judge:
+    the failure first (:func:`failure_of`), then the streak. The caller says what a period is and
+    what it feeds: control periods of the simulated tray (``cvmpc eval``), consecutive tray poses
+    (the demonstrator, a bag's summary), measured joint states (a real-time run)."""
 
     settle_steps: int = 5
     goal_tolerance: float = GOAL_TOLERANCE  #: [m]
@@ -61,7 +114,7 @@ class Settling:
     def update(self, dist: float, speed: float, t: float) -> bool:
         """One period at time ``t`` with the tray ``dist`` [m] from the goal at ``speed``; whether
         the streak is now long enough."""
-        if dist < self.goal_tolerance and speed < self.rest_tolerance:
+        if at_goal_at_rest(dist, speed, self.goal_tolerance, self.rest_tolerance):
             self.at_rest += 1
             if self.reached_at is None:
                 self.reached_at = t
@@ -69,11 +122,20 @@ class Settling:
         self.at_rest, self.reached_at = 0, None
         return False
 
+    def judge(self, dist: float, speed: float, t: float, slip: float, *, tipped: bool = False,
+              fallen: bool = False, slip_limit: float = SLIP_LIMIT) -> str:
+        """One period: its failure (:func:`failure_of`; the streak is then left as it was), else
+        :data:`REACHED` when :meth:`update` completes the streak, else ``''`` (going on)."""
+        why = failure_of(slip, tipped=tipped, fallen=fallen, slip_limit=slip_limit)
+        if why:
+            return why
+        return REACHED if self.update(dist, speed, t) else ""
+
 
 @dataclass
 class EpisodeResult:
     goal: list[float]  #: [m]
-    success: bool  #: reached and slip < SLIP_LIMIT, not tipped or fallen
+    success: bool  #: :func:`succeeded`: reached (so not tipped or fallen) and slip < SLIP_LIMIT
     reached: bool  #: tray reached the goal at rest within the time limit
     slip_m: float  #: [m] the largest slip of the episode
     time_s: float  #: [s] time to reach the goal (the time limit if not reached)
