@@ -187,6 +187,7 @@ USERS = {
     "cvmpc_ros/cli/demo.py": "summarize_bag: the bag's /sim/tray_pose and /sim/object_pose, one period per pose",
     "cvmpc_ros/bags/episodes.py": "sim_slip_time: the labeling's ground-truth slip (/sim/slip)",
     "cvmpc_ros/control/loop.py": "the 'reached' status: the commanded tray (newest knot), one period, no streak",
+    "cvmpc_ros/evaluation/plots.py": "the limit lines of cvmpc eval's plot (no judgement)",
 }
 #: an identifier that names a threshold of the judge
 THRESHOLD = re.compile(r"(?i)^(goal_?tol\w*|rest_?tol\w*|slip_?(limit|lim|threshold|thresh|tol\w*))$")

@@ -191,6 +191,8 @@ def plot_demo(rows: list[dict[str, Any]], out: Path, title: str) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from cvmpc_ros.evaluation.metrics import GOAL_TOLERANCE, SLIP_LIMIT
+
     fig, axes = plt.subplots(4, 1, figsize=(8, 8), sharex=True)
     for i, r in enumerate(rows):
         lab = f"goal {i}: {'reached' if r['reached'] else 'failed'}"
@@ -204,8 +206,8 @@ def plot_demo(rows: list[dict[str, Any]], out: Path, title: str) -> Path:
     for ax, yl in zip(axes, ("goal distance [m]", "tilt [deg]", "||v|| [m/s]", "slip [mm]"), strict=True):
         ax.set_ylabel(yl)
         ax.grid(alpha=0.3)
-    axes[0].axhline(0.02, color="g", ls="--", lw=0.8)
-    axes[3].axhline(20, color="r", ls="--", lw=0.8)
+    axes[0].axhline(GOAL_TOLERANCE, color="g", ls="--", lw=0.8)
+    axes[3].axhline(SLIP_LIMIT * 1e3, color="r", ls="--", lw=0.8)
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("time since the reset [s] (robot clock)")
     fig.suptitle(title)

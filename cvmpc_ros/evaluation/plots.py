@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from cvmpc_ros.evaluation.metrics import EpisodeResult
+from cvmpc_ros.evaluation.metrics import GOAL_TOLERANCE, SLIP_LIMIT, EpisodeResult
 
 
 def plot_episodes(episodes: Sequence[EpisodeResult], path: str | Path, title: str) -> Path:
@@ -26,8 +26,8 @@ def plot_episodes(episodes: Sequence[EpisodeResult], path: str | Path, title: st
     for ax, (_, ylabel) in zip(axes, rows, strict=True):
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
-    axes[2].axhline(20.0, color="r", ls="--", lw=1, label="slip limit")
-    axes[3].axhline(0.02, color="g", ls="--", lw=1)
+    axes[2].axhline(SLIP_LIMIT * 1e3, color="r", ls="--", lw=1, label="slip limit")
+    axes[3].axhline(GOAL_TOLERANCE, color="g", ls="--", lw=1)
     axes[0].legend(fontsize=8, ncol=2)
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title)

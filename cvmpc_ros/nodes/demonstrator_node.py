@@ -30,7 +30,8 @@ import numpy as np
 from cvmpc_ros.demos.monitor import EpisodeMonitor, tray_speed  # noqa: F401 - re-exported (lived here)
 from cvmpc_ros.demos.sequencer import DemonstratorConfig, Sequencer
 
-HELP = """\
+_D = DemonstratorConfig()  # the judge's thresholds are the defaults (cvmpc_ros.evaluation.metrics)
+HELP = f"""\
 Collects demonstrations through the ROS graph (node name 'demonstrator'): the demonstrator is
 a 'controller' node running controller:=mpc-friction plus this sequencing node, which per episode
 resets the simulator (source sim) or homes the arm and waits for the operator (source operator),
@@ -61,10 +62,10 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/demonstrator.yaml
   controller         the controller node's controller, for the metadata (default 'mpc-friction')
   robot              robot profile 'panda' | 'fr3' | a YAML path (default 'panda'; operator: FK, home)
   time_limit         [s] robot time per episode (default 8.0)
-  goal_tolerance     [m] tray-goal distance that counts as reached (default 0.02)
-  rest_tolerance     [-] ||[v; w]|| (m/s, rad/s) that counts as at rest (default 0.02)
+  goal_tolerance     [m] tray-goal distance that counts as reached (default {_D.goal_tolerance:g})
+  rest_tolerance     [-] ||[v; w]|| (m/s, rad/s) that counts as at rest (default {_D.rest_tolerance:g})
   settle_steps       consecutive states at the goal and at rest (default 5)
-  slip_limit         [m] sim: object displacement that ends an episode (default 0.02)
+  slip_limit         [m] sim: object displacement that ends an episode (default {_D.slip_limit:g})
   mark_slip          sim: call /recorder/mark_slip when the slip limit is crossed (default true)
   wall_time_limit    [s] wall time per episode before giving up; <= 0: 10 x time_limit + 30
   service_timeout    [s] wait for the services at startup (default 30)
