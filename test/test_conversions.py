@@ -158,3 +158,51 @@ def test_joint_trajectory_msg_zero_stamp_and_missing_fields() -> None:
     assert raw.stamp == 0.0 and raw == traj.to_raw(NAMES)
     with pytest.raises(InputError):
         to_joint_trajectory_msg(traj, NAMES[:6])
+
+
+# ---------------------------------------------------------------- diagnostics and markers (msg_status)
+def test_diagnostic_array_formats_values_and_reads_back() -> None:
+    from diagnostic_msgs.msg import DiagnosticStatus
+
+    from cvmpc_ros.nodes.conversions import diagnostic_values, to_diagnostic_array
+
+    values = {"holding": True, "lag_ms": 1.0 / 3.0, "received": 12, "goal": np.array([0.5, -0.25, 0.4]),
+              "limits": (1, 2.5), "mode": "sync"}
+    m = to_diagnostic_array("sim_bridge: simulated robot", "warn", "running", values, stamp=2.5, hardware_id="hw")
+    (st,) = m.status
+    assert (st.name, st.message, st.hardware_id, st.level) == ("sim_bridge: simulated robot", "running", "hw",
+                                                               DiagnosticStatus.WARN)
+    assert time_to_sec(m.header.stamp) == 2.5
+    d = diagnostic_values(m, "sim_bridge: simulated robot")
+    assert d == {"holding": "true", "lag_ms": "0.333333", "received": "12", "goal": "0.5, -0.25, 0.4",
+                 "limits": "1, 2.5", "mode": "sync", "message": "running", "level": "1"}
+    assert diagnostic_values(m, "controller: waiter controller") == {}, "another node's status"
+    assert diagnostic_values(st)["received"] == "12" and diagnostic_values(m)["mode"] == "sync"
+    with pytest.raises(InputError, match="level"):
+        to_diagnostic_array("x", "fatal", "", {}, stamp=0.0)
+
+
+def test_marker_array_poses_sizes_colours_and_deletes() -> None:
+    from visualization_msgs.msg import Marker
+
+    from cvmpc_ros.nodes.conversions import MarkerSpec, to_marker_array
+
+    s = math.sqrt(0.5)
+    specs = [MarkerSpec(1, "box", [0.1, 0.2, 0.3], [s, 0.0, 0.0, s], [0.3, 0.2, 0.01], (0.5, 0.5, 0.5, 1.0)),
+             MarkerSpec(2, "cylinder", np.zeros(3), [1.0, 0.0, 0.0, 0.0], [0.1, 0.1, 0.2], (1.0, 0.0, 0.0, 0.5))]
+    m = to_marker_array(specs, "world", 3.0, "sim_bridge", delete_ids=(3,))
+    box, cyl, gone = m.markers
+    assert (box.type, cyl.type, gone.action) == (Marker.CUBE, Marker.CYLINDER, Marker.DELETE)
+    assert (box.ns, box.id, gone.id, box.header.frame_id) == ("sim_bridge", 1, 3, "world")
+    assert time_to_sec(box.header.stamp) == 3.0
+    o = box.pose.orientation
+    assert (o.x, o.y, o.z, o.w) == pytest.approx((0.0, 0.0, s, s)), "w-x-y-z in, x-y-z-w in the message"
+    assert (box.pose.position.x, box.pose.position.y, box.pose.position.z) == pytest.approx((0.1, 0.2, 0.3))
+    assert (cyl.scale.z, cyl.color.r, cyl.color.a) == pytest.approx((0.2, 1.0, 0.5))
+    bad = [(MarkerSpec(4, "cone", np.zeros(3), [1, 0, 0, 0], [1, 1, 1], (1, 1, 1, 1)), "shape 'cone'"),
+           (MarkerSpec(4, "box", np.zeros(3), [1, 0, 0, 0], [1, 0, 1], (1, 1, 1, 1)), "sizes must be > 0"),
+           (MarkerSpec(4, "box", np.zeros(3), [1, 0, 0, 0], [1, 1, 1], (1, 1, 2, 1)), "colour components"),
+           (MarkerSpec(4, "box", [0, math.nan, 0], [1, 0, 0, 0], [1, 1, 1], (1, 1, 1, 1)), "non-finite")]
+    for spec, what in bad:
+        with pytest.raises(InputError, match=what):
+            to_marker_array([spec], "world", 0.0, "ns")

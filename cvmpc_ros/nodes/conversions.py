@@ -9,25 +9,28 @@ on plain messages. Conventions:
 * stamps are float seconds; ``builtin_interfaces/Time`` is (sec, nanosec).
 
 Invalid input raises :class:`cvmpc_ros.errors.InputError` with a message naming what was wrong.
+
+This module converts the motion messages (joint states, trajectories, poses, twists, accelerations)
+and re-exports the two other families, so that every node imports its conversions from here: the
+basics (stamps, headers: :mod:`cvmpc_ros.nodes.msg_basics`) and the status messages (diagnostics,
+markers: :mod:`cvmpc_ros.nodes.msg_status`).
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
-from typing import NamedTuple
+from collections.abc import Sequence
 
 import numpy as np
-from builtin_interfaces.msg import Duration, Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-from visualization_msgs.msg import Marker, MarkerArray
 
 from cvmpc_ros.control import joint_trajectory as jt
 from cvmpc_ros.errors import InputError
+from cvmpc_ros.nodes.msg_basics import duration_to_sec, header, pose, sec_to_duration, sec_to_time, time_to_sec
+from cvmpc_ros.nodes.msg_basics import finite_vector as _vec
+from cvmpc_ros.nodes.msg_status import MarkerSpec, diagnostic_values, to_diagnostic_array, to_marker_array
 from cvmpc_ros.rotations import rotation_to_quat_wxyz
 
 __all__ = [
@@ -52,45 +55,6 @@ __all__ = [
     "twist_stamped_to_arrays",
 ]
 
-_NS = 1_000_000_000
-
-
-# ---------------------------------------------------------------- time
-def sec_to_time(t: float) -> Time:
-    """Float seconds -> ``builtin_interfaces/Time`` (rounded to the nearest nanosecond).
-
-    Raises:
-        InputError: negative or non-finite ``t``.
-    """
-    t = float(t)
-    if not math.isfinite(t) or t < 0.0:
-        raise InputError(f"time stamp must be finite and >= 0, got {t}")
-    ns = round(t * _NS)
-    return Time(sec=ns // _NS, nanosec=ns % _NS)
-
-
-def time_to_sec(stamp: Time) -> float:
-    """``builtin_interfaces/Time`` -> float seconds."""
-    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
-
-
-def sec_to_duration(t: float) -> Duration:
-    """Float seconds (may be negative) -> ``builtin_interfaces/Duration``."""
-    t = float(t)
-    if not math.isfinite(t):
-        raise InputError(f"duration must be finite, got {t}")
-    ns = round(t * _NS)
-    return Duration(sec=ns // _NS, nanosec=ns % _NS)
-
-
-def duration_to_sec(d: Duration) -> float:
-    """``builtin_interfaces/Duration`` -> float seconds."""
-    return float(d.sec) + float(d.nanosec) * 1e-9
-
-
-def _header(stamp: float | Time, frame_id: str = "") -> Header:
-    return Header(stamp=stamp if isinstance(stamp, Time) else sec_to_time(stamp), frame_id=frame_id)
-
 
 # ---------------------------------------------------------------- helpers
 def _index(msg_names: Sequence[str], joint_names: Sequence[str], what: str) -> list[int]:
@@ -112,15 +76,6 @@ def _pick(values: Sequence[float], idx: list[int], n_names: int, field: str, wha
     if not np.all(np.isfinite(out)):
         raise InputError(f"{what}: non-finite {field} {out.tolist()}")
     return out
-
-
-def _vec(v: object, n: int, name: str) -> np.ndarray:
-    a = np.asarray(v, dtype=np.float64)
-    if a.shape != (n,):
-        raise InputError(f"{name}: expected shape ({n},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise InputError(f"{name}: non-finite values {a.tolist()}")
-    return a
 
 
 # ---------------------------------------------------------------- JointState
@@ -148,7 +103,7 @@ def to_joint_state(q: Sequence[float] | np.ndarray, dq: Sequence[float] | np.nda
                    effort: Sequence[float] | np.ndarray | None = None) -> JointState:
     """(q, dq, stamp) -> ``sensor_msgs/JointState`` with ``joint_names`` (effort optional)."""
     n = len(joint_names)
-    msg = JointState(header=_header(stamp))
+    msg = JointState(header=header(stamp))
     msg.name = list(joint_names)
     msg.position = _vec(q, n, "q").tolist()
     msg.velocity = _vec(dq, n, "dq").tolist()
@@ -190,20 +145,14 @@ def to_joint_trajectory_msg(traj: jt.JointTrajectory, joint_names: Sequence[str]
                              accelerations=acc[i] if traj.has_acceleration[i] else [],
                              time_from_start=sec_to_duration(float(traj.times[i])))
         for i in range(traj.times.size)]
-    return JointTrajectory(header=_header(float(traj.stamp)), joint_names=list(joint_names), points=points)
+    return JointTrajectory(header=header(float(traj.stamp)), joint_names=list(joint_names), points=points)
 
 
 # ---------------------------------------------------------------- PoseStamped
 def to_pose_stamped(position: Sequence[float] | np.ndarray, quat_wxyz: Sequence[float] | np.ndarray,
                     frame_id: str, stamp: float | Time) -> PoseStamped:
     """(position (3,), quaternion w-x-y-z, frame, stamp) -> ``geometry_msgs/PoseStamped``."""
-    p = _vec(position, 3, "position")
-    w, x, y, z = _vec(quat_wxyz, 4, "quaternion").tolist()
-    msg = PoseStamped(header=_header(stamp, frame_id))
-    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = p.tolist()
-    o = msg.pose.orientation
-    o.w, o.x, o.y, o.z = w, x, y, z
-    return msg
+    return PoseStamped(header=header(stamp, frame_id), pose=pose(position, quat_wxyz))
 
 
 def pose_stamped_to_arrays(msg: PoseStamped) -> tuple[np.ndarray, np.ndarray, str, float]:
@@ -227,7 +176,7 @@ def to_twist_stamped(linear: Sequence[float] | np.ndarray, angular: Sequence[flo
     """(v (3,) [m/s], w (3,) [rad/s], frame, stamp) -> ``geometry_msgs/TwistStamped``."""
     v = _vec(linear, 3, "twist linear")
     w = _vec(angular, 3, "twist angular")
-    msg = TwistStamped(header=_header(stamp, frame_id))
+    msg = TwistStamped(header=header(stamp, frame_id))
     msg.twist.linear.x, msg.twist.linear.y, msg.twist.linear.z = v.tolist()
     msg.twist.angular.x, msg.twist.angular.y, msg.twist.angular.z = w.tolist()
     return msg
@@ -246,7 +195,7 @@ def to_accel_stamped(linear: Sequence[float] | np.ndarray, angular: Sequence[flo
     """(a (3,) [m/s^2], alpha (3,) [rad/s^2], frame, stamp) -> ``geometry_msgs/AccelStamped``."""
     a = _vec(linear, 3, "accel linear")
     al = _vec(angular, 3, "accel angular")
-    msg = AccelStamped(header=_header(stamp, frame_id))
+    msg = AccelStamped(header=header(stamp, frame_id))
     msg.accel.linear.x, msg.accel.linear.y, msg.accel.linear.z = a.tolist()
     msg.accel.angular.x, msg.accel.angular.y, msg.accel.angular.z = al.tolist()
     return msg
@@ -258,96 +207,3 @@ def accel_stamped_to_arrays(msg: AccelStamped) -> tuple[np.ndarray, np.ndarray, 
     return (_vec([lin.x, lin.y, lin.z], 3, "AccelStamped linear"),
             _vec([ang.x, ang.y, ang.z], 3, "AccelStamped angular"),
             msg.header.frame_id, time_to_sec(msg.header.stamp))
-
-
-# ---------------------------------------------------------------- diagnostics
-_LEVELS = {"ok": DiagnosticStatus.OK, "warn": DiagnosticStatus.WARN, "error": DiagnosticStatus.ERROR,
-           "stale": DiagnosticStatus.STALE}
-
-
-def to_diagnostic_array(name: str, level: str, message: str, values: Mapping[str, object],
-                        stamp: float | Time, hardware_id: str = "") -> DiagnosticArray:
-    """One ``diagnostic_msgs/DiagnosticStatus`` in a ``DiagnosticArray``.
-
-    ``level`` is 'ok', 'warn', 'error' or 'stale'; ``values`` become key/value strings (floats
-    with 6 significant digits, sequences comma-separated).
-    """
-    if level not in _LEVELS:
-        raise InputError(f"diagnostic level must be one of {sorted(_LEVELS)}, got '{level}'")
-
-    def fmt(v: object) -> str:
-        if isinstance(v, bool):
-            return str(v).lower()
-        if isinstance(v, float):
-            return f"{v:.6g}"
-        if isinstance(v, np.ndarray):
-            v = v.tolist()
-        if isinstance(v, list | tuple):
-            return ", ".join(fmt(x) for x in v)
-        return str(v)
-
-    st = DiagnosticStatus(level=_LEVELS[level], name=name, message=message, hardware_id=hardware_id,
-                          values=[KeyValue(key=str(k), value=fmt(v)) for k, v in values.items()])
-    return DiagnosticArray(header=_header(stamp), status=[st])
-
-
-def diagnostic_values(msg: DiagnosticArray | DiagnosticStatus, name: str | None = None) -> dict[str, str]:
-    """The key/value pairs of a status (of the first one named ``name`` in an array; '' if none),
-    plus 'message' and 'level' (0 OK, 1 WARN, 2 ERROR, 3 STALE) when the message does not use
-    those keys."""
-    if isinstance(msg, DiagnosticArray):
-        found = [s for s in msg.status if name is None or s.name == name]
-        if not found:
-            return {}
-        st = found[0]
-    else:
-        st = msg
-    out = {kv.key: kv.value for kv in st.values}
-    out.setdefault("message", st.message)
-    lvl = st.level
-    out.setdefault("level", str(int.from_bytes(lvl, "little") if isinstance(lvl, bytes) else int(lvl)))
-    return out
-
-
-# ---------------------------------------------------------------- MarkerArray
-class MarkerSpec(NamedTuple):
-    """One RViz marker: an id, a shape and its pose, extents and colour."""
-
-    id: int
-    shape: str  #: 'box', 'cylinder' or 'sphere'
-    position: Sequence[float] | np.ndarray  #: (3,) [m] centre
-    quat_wxyz: Sequence[float] | np.ndarray  #: (4,) orientation
-    size: Sequence[float] | np.ndarray  #: (3,) [m] full extents (cylinder: 2r, 2r, height)
-    rgba: Sequence[float]  #: (4,) colour, 0..1
-
-
-_SHAPES = {"box": Marker.CUBE, "cylinder": Marker.CYLINDER, "sphere": Marker.SPHERE}
-
-
-def to_marker_array(markers: Sequence[MarkerSpec], frame_id: str, stamp: float | Time, ns: str,
-                    delete_ids: Sequence[int] = ()) -> MarkerArray:
-    """Markers (ADD) plus DELETE entries for ``delete_ids`` -> ``visualization_msgs/MarkerArray``.
-
-    Raises:
-        InputError: an unknown shape, non-finite values, non-positive sizes or colours outside 0..1.
-    """
-    out = MarkerArray()
-    header = _header(stamp, frame_id)
-    for spec in markers:
-        if spec.shape not in _SHAPES:
-            raise InputError(f"marker {spec.id}: shape '{spec.shape}' is not one of {', '.join(_SHAPES)}")
-        size = _vec(spec.size, 3, f"marker {spec.id} size")
-        rgba = _vec(spec.rgba, 4, f"marker {spec.id} colour")
-        if np.any(size <= 0.0):
-            raise InputError(f"marker {spec.id}: sizes must be > 0, got {size.tolist()}")
-        if np.any(rgba < 0.0) or np.any(rgba > 1.0):
-            raise InputError(f"marker {spec.id}: colour components must be in 0..1, got {rgba.tolist()}")
-        pose = to_pose_stamped(spec.position, spec.quat_wxyz, frame_id, stamp).pose
-        m = Marker(header=header, ns=ns, id=int(spec.id), type=_SHAPES[spec.shape], action=Marker.ADD, pose=pose)
-        m.scale.x, m.scale.y, m.scale.z = size.tolist()
-        m.color.r, m.color.g, m.color.b, m.color.a = rgba.tolist()
-        m.frame_locked = False
-        out.markers.append(m)
-    for i in delete_ids:
-        out.markers.append(Marker(header=header, ns=ns, id=int(i), action=Marker.DELETE))
-    return out
