@@ -22,8 +22,8 @@ from ros_helpers import domain_id, ros_client, spin_until, start_node, stop
 from cvmpc_ros.control.joint_trajectory import rolling
 from cvmpc_ros.nodes.processes import interrupt, node_command
 from cvmpc_ros.robot.config import load_robot_config
-from sim_bridge.jtc import JtcConfig, TrajectoryRejected, validate
 from sim_bridge.bridge import RESET_CLOCK_GRID, RESET_GAP, offset_after_reset, rejection_kind
+from sim_bridge.jtc import JtcConfig, TrajectoryRejected, validate
 
 REPO = Path(__file__).resolve().parents[1]
 PERIOD = 0.02  # [s] control period of config/sim.yaml
