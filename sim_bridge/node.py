@@ -193,8 +193,11 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
                     taken = self.core.receive(raw)
                 except TrajectoryRejected as exc:
                     text = f"joint_command rejected ({self.core.jtc.stats.rejected} so far): {exc.reason}"
-                    new = self.rejections.is_new_kind(exc.reason)  # a new kind of rejection: always in the log
-                    self.get_logger().warning(text, **({} if new else {"throttle_duration_sec": 2.0}))
+                    # a new kind of rejection: always in the log (rclpy: one call site per throttle setting)
+                    if self.rejections.is_new_kind(exc.reason):
+                        self.get_logger().warning(text)
+                    else:
+                        self.get_logger().warning(text, throttle_duration_sec=2.0)
                     return
                 if not taken:
                     self.get_logger().info("joint_command computed before the last ~/reset: ignored",

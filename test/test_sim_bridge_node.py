@@ -301,8 +301,9 @@ def test_lockstep_follows_rolling_trajectories_with_ground_truth_and_reset(ros: 
 def test_lockstep_rejects_what_a_jtc_rejects_with_its_reasons(ros: dict[str, Any]) -> None:
     """One message per JTC rejection (wrong and partial joint names, non-increasing
     time_from_start, a moving last point, a non-finite value, a stamped trajectory wholly in the
-    past, an effort field): each is rejected with JTC's reason (in the log, the last one and the
-    count on /diagnostics) and the robot does not move; then a good one moves it."""
+    past, twice: a repeated kind goes to the throttled log line, an effort field): each is rejected
+    with JTC's reason (in the log, the last one and the count on /diagnostics) and the robot does not
+    move; then a good one moves it."""
     from cvmpc_ros.nodes.conversions import joint_trajectory_msg_to_raw
 
     lis, pub, _, names, home = _start(ros)
@@ -330,6 +331,8 @@ def test_lockstep_rejects_what_a_jtc_rejects_with_its_reasons(ros: dict[str, Any
     m.points[5].positions[2] = math.nan
     bad.append(("Non-finite positions", m))
     m = _rolling_msg(0.05, home, 0, names)  # stamped: starts at 0.05 s, ends at 0.55 s < t0 = 1 s
+    bad.append(("ends in the past", m))
+    m = _rolling_msg(0.07, home, 0, names)  # the same kind again (other numbers): the throttled log line
     bad.append(("ends in the past", m))
     m = good()
     m.points[0].effort = [0.0] * 7
