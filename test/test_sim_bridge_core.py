@@ -169,3 +169,22 @@ def test_run_paced_survives_a_failing_tick_but_not_while_stopping() -> None:
     run_paced(Pacer(0.002, clock=clk, sleep=clk.sleep), tick, lambda: stopping[0], errors.append)
     assert len(ticks) == 4 and [str(e) for e in errors] == ["boom"]
     assert clk.t == pytest.approx(10.008)
+
+
+def test_node_parameters_cover_the_config_with_its_defaults() -> None:
+    """Each BridgeConfig field (but the internal max_lag) is a node parameter of the same name and
+    default, so a misspelt row cannot silently fall back to the default; config/sim_bridge.yaml lists
+    every parameter."""
+    from dataclasses import fields
+
+    from cvmpc_ros.paths import config_dir
+    from cvmpc_ros.yamlio import load_yaml
+    from sim_bridge.node import PARAMS
+
+    rows = {r[0]: r for r in PARAMS}
+    assert len(rows) == len(PARAMS), "a parameter declared twice"
+    for f in fields(BridgeConfig):
+        if f.name != "max_lag":
+            assert f.name in rows and rows[f.name][1] == f.default, f.name
+    yaml = load_yaml(config_dir() / "sim_bridge.yaml")["sim_bridge"]["ros__parameters"]
+    assert set(yaml) == set(rows)

@@ -61,6 +61,16 @@ def test_unknown_tracking_mode_is_one_line_and_exit_2() -> None:
     assert "Traceback" not in r.stderr + r.stdout
 
 
+def test_parameter_out_of_range_is_one_line_and_exit_2() -> None:
+    """The declared ranges hold (rclpy rejects the value): joint_state_rate is 1..1000 Hz."""
+    r = subprocess.run([*_bridge_cmd(), "--ros-args", "-p", "joint_state_rate:=5000.0"], capture_output=True,
+                       text=True, timeout=60, cwd=REPO, env=_env(domain_id()))
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "joint_state_rate" in lines[0], r.stderr
+    assert "Traceback" not in r.stderr + r.stdout
+
+
 def test_clock_start_is_the_evaluations() -> None:
     """The bridge's clock starts where the in-process evaluation's executor clock does."""
     from cvmpc_ros.evaluation import episode
