@@ -95,6 +95,23 @@ def left() -> None:
               f"| {num(q, 'time_ratio_median')} | {num(q, 'v_max_median')} | {tilt:.1f} | {fails(r)} |")
 
 
+def fr3() -> None:
+    """The FR3 profile beside the Panda (scripts/eval-fr3.sh): the same 60 centre goals, seed 0; CV-MPC on
+    the FR3 with the model trained from FR3 demonstrations (config/models/cvmpc_cube_fr3)."""
+    print("| robot | controller | success % | failures | α_max [deg] | time to goal median / p95 [s] | time / t_min "
+          "| peak ‖v‖ median [m/s] |")
+    print("|---|---|---|---|---|---|---|---|")
+    for robot, prefix in (("Panda", ""), ("FR3", "fr3-")):
+        for name in ("mpc-friction", "cvmpc"):
+            r = load(root / f"{prefix}{name}-cube.json")
+            if r is None:
+                continue
+            m, q = r["metrics"], distribution(r)
+            print(f"| {robot} | `{name}` | {100 * r['success_rate']:.1f} | {fails(r)} | {ms(m, 'alpha_max_deg')} "
+                  f"| {num(q, 'time_s_median')} / {num(q, 'time_s_p95')} | {num(q, 'time_ratio_median')} "
+                  f"| {num(q, 'v_max_median')} |")
+
+
 def mcnemar(b: int, c: int) -> float:
     """Exact two-sided McNemar p-value of b : c discordant pairs."""
     n = b + c
@@ -146,7 +163,7 @@ def realtime() -> None:
 
 
 TABLES = {"main": lambda: metrics_table(root), "franka_pid": lambda: metrics_table(root / "franka_pid"),
-          "heldout": heldout, "left": left, "pessimism": pessimism, "realtime": realtime}
+          "heldout": heldout, "left": left, "pessimism": pessimism, "realtime": realtime, "fr3": fr3}
 
 if __name__ == "__main__":
     for name in sys.argv[1:] or list(TABLES):
