@@ -258,3 +258,35 @@ def test_braking_tail_keeps_the_position_and_velocity_limits(robot: str) -> None
         assert np.all(qs >= f.lo - 1e-9) and np.all(qs <= f.hi + 1e-9), (n, qs.min(0), qs.max(0))
         lo, hi = f.velocity_bounds(qs)
         assert np.all(vs >= np.minimum(lo, v0) - 1e-9) and np.all(vs <= np.maximum(hi, v0) + 1e-9), n
+
+
+def test_braking_tail_keeps_the_motion_bounds_near_the_box_edge() -> None:
+    """The tray 15 cm from the box's +x face, moving towards it at 0.7 m/s: the gentlest object-safe
+    stop (v0 T / 2 of travel) would leave the box + margin; with the motion bounds the tail takes the
+    longest shorter stop that keeps them (every knot and mid-knot inside), without it leaves them."""
+    from cvmpc_ros.control.braking import hermite_stop
+    from cvmpc_ros.control.motion_bounds import MotionBounds, MotionBoundsConfig
+    from cvmpc_ros.control.workspace import load_workspace
+    from cvmpc_ros.robot.collision_spheres import load_spheres
+
+    ctl = make_controller("mpc-goal", "cube")  # no object model: stops within the tray bound mu 0.2
+    bounds = MotionBounds(MotionBoundsConfig(box_margin=0.03), ctl.panda, load_spheres(None), load_workspace())
+    q0 = ctl.panda.config.home_q("center")
+    z = torch.zeros(7)
+    _, Jt = ctl.kin.forward_with_jacobian(torch.tensor(q0, dtype=torch.float32), z, z)
+    J = Jt.double().numpy()
+    v0 = np.linalg.pinv(J) @ np.array([0.7, 0.0, 0.0, 0.0, 0.0, 0.0])  # tray +x at 0.7 m/s, no rotation
+    a0 = np.zeros(7)
+    free, bounded = ctl.planner().tail, ctl.planner(bounds).tail
+    assert bounds.excess(q0[None])[0] <= 0.0
+    qf, _, _ = free(q0, v0, a0)
+    qb, vb, ab = bounded(q0, v0, a0)
+    assert np.max(bounds.excess(qf)) > 0.0  # the soft stop leaves the box + margin
+    n = len(qb)
+    assert n < len(qf) and not np.any(vb[-1]) and not np.any(ab[-1])
+    fine, _, _, _ = hermite_stop(q0, v0, a0, n * T, np.arange(1, 2 * n + 1) / (2 * n))
+    assert np.all(bounds.excess(fine) <= 1e-9)
+    # the longest such: the next longer candidate of the ladder would leave
+    longer = min(m for m in bounded.ladder if m > n)
+    ql, _, _, _ = hermite_stop(q0, v0, a0, longer * T, np.arange(1, 2 * longer + 1) / (2 * longer))
+    assert np.max(bounds.excess(ql)) > 0.0

@@ -26,6 +26,13 @@ state keeps:
   objects that are not modelled: 0.2 by default, below the cube's 0.3) and the tray's normal
   load stays positive.
 
+Where the controller has motion bounds (the workspace box, the table plane: a callable ``excess``
+of the states), the chosen stop must also keep them — no worse than its start: a long, gentle stop
+travels v0 T / 2, so near the box's edge the gentlest object-safe stop may leave it; then the
+longest shorter one that keeps the bounds is taken — within the full joint limits if the braking
+fractions do not allow one (a harder stop inside the box rather than a soft one outside) —, the
+shortest if none does.
+
 If no duration passes the object check, the longest that keeps the joint limits is used; if none
 keeps the positions and velocities, the shortest that keeps acceleration and jerk (the least
 travel); :attr:`BrakingTail.last_feasible` says when a bound was given up.
@@ -87,17 +94,22 @@ class BrakingTail:
         q_lower, q_upper: (nq,) [rad] the position range of every state of the stop (None: unbounded).
         velocity_bounds: q (..., nq) -> (lo, hi) (..., nq) [rad/s] the velocity interval at q
             (None: unbounded); a knot already beyond a bound may not go further out.
+        bounds_excess: q (M, nq) -> (M,) [m] how far each state is beyond the motion bounds (<= 0:
+            inside; e.g. :meth:`~cvmpc_ros.control.motion_bounds.MotionBounds.excess`), or None.
     """
 
     def __init__(self, cfg: BrakingConfig, period: float, a_max: np.ndarray, j_max: np.ndarray,
                  tray_states: Callable[[np.ndarray, np.ndarray, np.ndarray], TrayState],
                  object_violation: Callable[[TrayState], torch.Tensor] | None, mu_model: float | None = None,
                  q_lower: np.ndarray | None = None, q_upper: np.ndarray | None = None,
-                 velocity_bounds: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None):
+                 velocity_bounds: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None,
+                 bounds_excess: Callable[[np.ndarray], np.ndarray] | None = None):
         self.cfg = cfg
         self.period = float(period)
         self.a_lim = np.asarray(a_max, dtype=np.float64) * cfg.acceleration_fraction
         self.j_lim = np.asarray(j_max, dtype=np.float64) * cfg.jerk_fraction
+        self.a_full = np.asarray(a_max, dtype=np.float64)  #: the limits a stop may use to keep the bounds
+        self.j_full = np.asarray(j_max, dtype=np.float64)
         self.tray_states = tray_states
         self.violation = object_violation
         n_max = max(1, round(cfg.max_duration / self.period))
@@ -110,6 +122,7 @@ class BrakingTail:
         self.q_lo = np.full(nq, -np.inf) if q_lower is None else np.asarray(q_lower, dtype=np.float64)
         self.q_hi = np.full(nq, np.inf) if q_upper is None else np.asarray(q_upper, dtype=np.float64)
         self.velocity_bounds = velocity_bounds or _unbounded
+        self.bounds_excess = bounds_excess
 
     def __call__(self, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -142,6 +155,10 @@ class BrakingTail:
                          axis=(1, 2))
                   & np.all((vel >= np.minimum(v_lo, v0) - 1e-9) & (vel <= np.maximum(v_hi, v0) + 1e-9), axis=(1, 2)))
         ok = ok_dyn & ok_arm
+        # within the full datasheet limits (not only the braking fractions): what a stop may use to
+        # keep the motion bounds
+        ok_full = ok_arm & (np.all(np.abs(acc) <= self.a_full + 1e-9, axis=(1, 2))
+                            & np.all(np.abs(jerk) <= self.j_full + 1e-9, axis=(1, 2)))
         cands = [n for n, good in zip(self.ladder, ok, strict=True) if good]
         if not cands:  # give up acceleration/jerk before positions/velocities; else the least travel
             cands = ([n for n, good in zip(self.ladder, ok_arm, strict=True) if good]
@@ -163,11 +180,44 @@ class BrakingTail:
                 break
             i = len(cands) - 1 if i < len(cands) - 1 and i + stride >= len(cands) else i + stride
             stride *= 2
+        if self.bounds_excess is not None:
+            harder = [n for n, good in zip(self.ladder, ok_full, strict=True) if good]
+            kept, in_bounds = self._within_bounds(q0, v0, a0, sorted(set(cands) | set(harder)), chosen)
+            # a shorter stop than the object check chose gives up the object (and maybe the fractions)
+            feasible = feasible and in_bounds and kept == chosen
+            chosen = kept
         self.last_feasible = feasible and any(ok)
         q, v, a, _ = hermite_stop(q0, v0, a0, chosen * T, np.arange(1, chosen + 1) / chosen)
         v[-1] = 0.0  # exactly at rest (a JTC rejects a last point with |v| > float32 epsilon)
         a[-1] = 0.0
         return q, v, a
+
+    def _within_bounds(self, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray, cands: list[int], chosen: int
+                       ) -> tuple[int, bool]:
+        """``chosen`` if its stop keeps the motion bounds (no further out than q0), else the longest
+        shorter candidate that does (a bisection: shorter stops travel less), else the shortest;
+        and whether the result keeps them. States checked: the knots and mid-knots."""
+        assert self.bounds_excess is not None
+        excess = self.bounds_excess
+        allowed = max(float(excess(q0[None])[0]), 0.0) + 1e-9
+
+        def keeps(n: int) -> bool:
+            q, _, _, _ = hermite_stop(q0, v0, a0, n * self.period, np.arange(1, 2 * n + 1) / (2 * n))
+            return bool(np.all(excess(q) <= allowed))
+
+        if keeps(chosen):
+            return chosen, True
+        shorter = [n for n in cands if n < chosen]
+        lo, hi = 0, len(shorter)  # bisection for the last index that keeps the bounds
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if keeps(shorter[mid]):
+                lo = mid + 1
+            else:
+                hi = mid
+        if lo > 0:
+            return shorter[lo - 1], True
+        return (shorter[0] if shorter else chosen), False
 
     def _unsafe(self, tray: TrayState) -> torch.Tensor:
         """(M,) bool: the object would slip, tip or lift at these tray states."""

@@ -26,6 +26,7 @@ from cvmpc_ros.control.costs.posture import PostureCost
 from cvmpc_ros.control.costs.stop import StopCost
 from cvmpc_ros.control.costs.tray_motion import OrientationCost, TrayVelocityCost
 from cvmpc_ros.control.friction import FrictionConeModel
+from cvmpc_ros.control.motion_bounds import MotionBounds
 from cvmpc_ros.control.rolling import RollingPlanner
 from cvmpc_ros.control.rollout import PandaRollout, RolloutState, dt_schedule
 from cvmpc_ros.control.safety import SafeCommand, SafetyFilter
@@ -120,10 +121,11 @@ class WaiterController:
         keys = ("p", "R", "v", "w", "a", "alpha")
         return TrayState(*(torch.from_numpy(np.stack([r[k] for r in rows])) for k in keys))
 
-    def planner(self) -> RollingPlanner:
+    def planner(self, bounds: MotionBounds | None = None) -> RollingPlanner:
         """A rolling-trajectory planner over this controller (spec sections ``rolling``, ``braking``):
         the braking tail checks the object with the friction-cone model where this controller has
-        one, else with the tray bound ``braking.mu``."""
+        one, else with the tray bound ``braking.mu``; it keeps the joint limits of the safety filter
+        and, given ``bounds``, the motion bounds (the box and the table the loop checks)."""
         lim = self.panda.config.limits
         cone = next((c for c in self.rollout.costs if isinstance(c, FrictionConeCost)), None)
         violation, mu = None, None
@@ -132,7 +134,8 @@ class WaiterController:
             violation, mu = model64.violation, model64.mu
         tail = BrakingTail(self.spec.braking, self.dt, np.asarray(lim.acceleration), np.asarray(lim.jerk),
                            self.panda_tray_states, violation, mu, q_lower=self.safety.lo, q_upper=self.safety.hi,
-                           velocity_bounds=self.safety.velocity_bounds)
+                           velocity_bounds=self.safety.velocity_bounds,
+                           bounds_excess=None if bounds is None else bounds.excess)
         return RollingPlanner(self, self.spec.rolling, tail)
 
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:

@@ -92,6 +92,13 @@ class MotionBounds:
         depth = np.maximum(self.floor - (c[:, : self.n_spheres, 2] - self._radii), 0.0)  # (n, S)
         return box, depth
 
+    def excess(self, q: np.ndarray) -> np.ndarray:
+        """(n,) [m] how far each state of q (n, nq) is beyond the bounds: the tray origin's distance
+        outside the box beyond ``box_margin``, or the deepest sphere's reach below the floor beyond
+        the tolerance (<= 0: inside). What the braking tail keeps (:class:`~cvmpc_ros.control.braking.BrakingTail`)."""
+        box, depth = self.excursions(np.asarray(q, dtype=np.float64))
+        return np.maximum(box - self.cfg.box_margin, np.max(depth, axis=1, initial=0.0) - TOLERANCE)
+
     def reference(self, q: np.ndarray) -> tuple[float, np.ndarray]:
         """The excursions (box [m], depths (S,) [m]) of one state q (nq,): a reference for :meth:`check`."""
         box, depth = self.excursions(np.asarray(q, dtype=np.float64)[None])

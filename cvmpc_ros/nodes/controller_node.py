@@ -114,7 +114,7 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/controller.yaml):
   table_height       [m] world z of the table top (default 0.0: the plane the base stands on)
   table_clearance    [m] (default 0.02)
   box_margin         [m] how far the tray origin may pass the workspace box (default 0.03)
-  bounds_cost_weight [1/m^2] the same bounds priced on the MPC rollouts (tray only; 0: off; default 1e5)
+  bounds_cost_weight [1/m^2] the same bounds priced on the MPC rollouts (tray only; default 0: off)
   collision          collision-sphere file, empty = the shipped config/collision.yaml
 Statuses: halted-stale-state (stale or invalid joint states) and halted-limit (a joint position
 limit, the motion bounds, or no usable MPC step) brake after the committed knots and wait for a
@@ -165,7 +165,7 @@ class ControllerNode(Node):  # type: ignore[misc]
             table_height=float(p("table_height", 0.0, "[m] world z of the table top")),
             table_clearance=float(p("table_clearance", 0.02, "[m] every collision sphere this far above the table")),
             box_margin=float(p("box_margin", 0.03, "[m] how far the tray origin may pass the workspace box")),
-            cost_weight=float(p("bounds_cost_weight", 1e5, "[1/m^2] the bounds on the rollouts (0: no cost)")))
+            cost_weight=float(p("bounds_cost_weight", 0.0, "[1/m^2] the bounds on the rollouts (0: no cost)")))
         collision = str(p("collision", "", "collision-sphere file, empty = the shipped config/collision.yaml"))
         check_ranges(bounds_cfg)
         if self.stamp_mode not in ("robot", "zero"):
@@ -193,7 +193,7 @@ class ControllerNode(Node):  # type: ignore[misc]
                               f"(its trajectory knots lie on that grid)", field="rate")
         self.ctl.warm_up()
         self.names = list(self.ctl.panda.config.joint_names)
-        self.loop = ControlLoop(self.ctl, self.ctl.planner(), LoopConfig(
+        self.loop = ControlLoop(self.ctl, self.ctl.planner(bounds), LoopConfig(
             stale_timeout=stale, receive_timeout=recv, sync=sync, world_frame=self.world_frame,
             start_enabled=start_enabled, halt_disables=halt_disables), bounds)
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
