@@ -28,10 +28,8 @@ from typing import Any
 
 import numpy as np
 import rclpy
-import torch
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import AccelStamped, PoseStamped, TwistStamped
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -39,19 +37,13 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
-from cvmpc_ros.control.factory import make_controller
-from cvmpc_ros.control.loop import HALTED_LIMIT, HALTED_STALE, REJECTED_GOAL, ControlLoop, LoopConfig, Tick
-from cvmpc_ros.control.motion_bounds import BoundsCost, MotionBounds, MotionBoundsConfig
+from cvmpc_ros.control.assembly import ControllerNodeConfig, assemble, parameter_rows, parameters_help
+from cvmpc_ros.control.loop import HALTED_LIMIT, HALTED_STALE, REJECTED_GOAL, Tick
 from cvmpc_ros.control.rolling import start_on_arrival
-from cvmpc_ros.control.spec import load_controller_spec
-from cvmpc_ros.control.workspace import load_workspace
-from cvmpc_ros.errors import ConfigError, CvmpcError
+from cvmpc_ros.errors import CvmpcError
 from cvmpc_ros.nodes import conversions as cv
+from cvmpc_ros.nodes.parameters import declare_parameters
 from cvmpc_ros.nodes.runtime import spin_node
-from cvmpc_ros.robot.collision_spheres import load_spheres
-from cvmpc_ros.robot.config import load_robot_config
-from cvmpc_ros.robot.model import build_robot_model
-from cvmpc_ros.yamlio import check_ranges
 
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: best effort, depth 1: matches RELIABLE and best-effort drivers and keeps only the newest state
@@ -62,7 +54,7 @@ HELP = """\
 A named waiter controller as a ROS 2 node (node name 'controller').
 
 Subscribes:
-  /joint_states      sensor_msgs/JointState     measured q, dq of panda_joint1..7 (best effort, depth 1;
+  /joint_states      sensor_msgs/JointState     measured q, dq of the profile's 7 joints (best effort, depth 1;
                                                 sync mode: RELIABLE, every state). Its stamps are the
                                                 robot's clock, which times everything this node does
   /goal_pose         geometry_msgs/PoseStamped  tray goal position, frame 'world' (world_frame);
@@ -82,51 +74,24 @@ Publishes:
                                                 step time median / p95 [ms], tracking error
 Services:
   ~/enable           std_srvs/SetBool   false: brake to rest and stay idle; true: wait for a goal
-Parameters (--ros-args -p NAME:=VALUE, or --params-file config/controller.yaml):
-  controller         controller name of config/controllers/ or a YAML path (default 'mpc-friction')
-  robot              robot profile: a name of config/robots/ ('panda', 'fr3') or a YAML path
-                     (default 'panda'): joint names, limits, model, starts
-  arm_prefix         joint name prefix (default '': the profile's, panda_ / fr3_)
-  robot_description  URDF XML of the running robot (e.g. franka_ros2's robot_description) to
-                     build the model from; its joint names must be the profile's (default '':
-                     the profile's URDF)
-  model              value-ensemble model path for CV-MPC, empty = shipped default (ignored by mpc-*)
-  object             the object the friction model believes (default 'cube')
-  mu                 friction coefficient it believes; <= 0: the object's own (default 0.0)
-  rate               [Hz] control rate, must match the controller's period (default 50)
-  sync               one message per joint state with a new stamp instead of a timer (default false)
-  stale_timeout      [s] real time: no joint state of a new stamp for this long is stale (default 0.05)
-  receive_timeout    [s] sync: no answer to a command for this long is stale (default 1.0)
-  stamp              'robot': header.stamp on the robot clock (default; a late message changes
-                     nothing) | 'zero': start on arrival (points re-timed from the send time)
-  world_frame        frame goals must be in (default 'world')
-  device             torch device (default 'cpu')
-  torch_threads      torch intra-op threads (default 1)
- Hardware safety (config/controller_real.yaml sets the real arm's values):
-  start_enabled      enabled from the start (default true); false: goals are rejected until
-                     ~/enable true (the real arm)
-  halt_disables      a halt also disables (default false): ~/enable true, then a new goal, resume
-  limit_fraction     [-] in (0, 1]: times the controller file's acceleration and jerk fractions,
-                     for the safety filter, the rollouts and the braking tail (default 1.0)
-  motion_bounds      check every sent knot, braking tail included (default true): the tray origin
-                     inside the workspace box (config/workspace.yaml) + box_margin, every collision
-                     sphere (config/collision.yaml) table_clearance above the table plane
-  table_height       [m] world z of the table top (default 0.0: the plane the base stands on)
-  table_clearance    [m] (default 0.02)
-  box_margin         [m] how far the tray origin may pass the workspace box (default 0.03)
-  bounds_cost_weight [1/m^2] the same bounds priced on the MPC rollouts (tray only; default 0: off)
-  collision          collision-sphere file, empty = the shipped config/collision.yaml
+Parameters (--ros-args -p NAME:=VALUE, or --params-file config/controller.yaml; the real arm's
+hardware-safe values in config/controller_real.yaml):
+{parameters}
 Statuses: halted-stale-state (stale or invalid joint states) and halted-limit (a joint position
 limit, the motion bounds, or no usable MPC step) brake after the committed knots and wait for a
 new goal (with halt_disables, for ~/enable true first).
 """
 
 
+def _help() -> str:
+    return HELP.replace("{parameters}", parameters_help())
+
+
 def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
     from rclpy.utilities import remove_ros_args
 
     parser = argparse.ArgumentParser(
-        prog="controller", description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="controller", description=_help(), formatter_class=argparse.RawDescriptionHelpFormatter
     )
     return parser.parse_args(remove_ros_args(["controller", *argv])[1:])
 
@@ -137,71 +102,20 @@ class ControllerNode(Node):  # type: ignore[misc]
     def __init__(self) -> None:
         super().__init__("controller")
 
-        def p(name: str, default: Any, text: str) -> Any:
-            return self.declare_parameter(name, default, ParameterDescriptor(description=text)).value
-
-        name = str(p("controller", "mpc-friction", "controller name of config/controllers/ or a YAML path"))
-        robot = str(p("robot", "panda", "robot profile: a name of config/robots/ (panda, fr3) or a YAML path"))
-        arm_prefix = str(p("arm_prefix", "", "joint name prefix ('': the profile's, panda_ / fr3_)"))
-        description = str(p("robot_description", "", "URDF XML of the running robot ('': the profile's URDF)"))
-        model = str(p("model", "", "value-ensemble model path (CV-MPC), empty = shipped default"))
-        obj = str(p("object", "cube", "the object the controller believes (name or YAML path)"))
-        mu = float(p("mu", 0.0, "believed friction coefficient; <= 0: the object's own"))
-        rate = float(p("rate", 50.0, "[Hz] control rate"))
-        sync = bool(p("sync", False, "one message per joint state with a new stamp (lockstep)"))
-        stale = float(p("stale_timeout", 0.05, "[s] real time: no new joint state for this long: stale"))
-        recv = float(p("receive_timeout", 1.0, "[s] sync: no answer to a command for this long: stale"))
-        self.stamp_mode = str(p("stamp", "robot", "'robot' (robot-clock stamps) or 'zero' (start on arrival)"))
-        self.world_frame = str(p("world_frame", "world", "frame goals must be in"))
-        device = str(p("device", "cpu", "torch device"))
-        threads_desc = ParameterDescriptor(description="torch intra-op threads")
-        threads_desc.integer_range = [IntegerRange(from_value=1, to_value=256, step=1)]
-        threads = int(self.declare_parameter("torch_threads", 1, threads_desc).value)
-        start_enabled = bool(p("start_enabled", True, "enabled from the start; false: until ~/enable true"))
-        halt_disables = bool(p("halt_disables", False, "a halt also disables: ~/enable true and a new goal resume"))
-        limit_fraction = float(p("limit_fraction", 1.0, "[-] (0, 1]: times the file's acceleration / jerk fractions"))
-        use_bounds = bool(p("motion_bounds", True, "check every sent knot against the box and the table"))
-        bounds_cfg = MotionBoundsConfig(
-            table_height=float(p("table_height", 0.0, "[m] world z of the table top")),
-            table_clearance=float(p("table_clearance", 0.02, "[m] every collision sphere this far above the table")),
-            box_margin=float(p("box_margin", 0.03, "[m] how far the tray origin may pass the workspace box")),
-            cost_weight=float(p("bounds_cost_weight", 0.0, "[1/m^2] the bounds on the rollouts (0: no cost)")))
-        collision = str(p("collision", "", "collision-sphere file, empty = the shipped config/collision.yaml"))
-        check_ranges(bounds_cfg)
-        if self.stamp_mode not in ("robot", "zero"):
-            raise ConfigError(f"must be 'robot' or 'zero', got '{self.stamp_mode}'", field="stamp")
-        for field, v in (("stale_timeout", stale), ("receive_timeout", recv)):
-            if not v > 0.0:
-                raise ConfigError(f"must be > 0, got {v}", field=field)
-
-        torch.set_num_threads(threads)
-        torch.set_flush_denormal(True)  # denormals slow some CPU kernels tens of times
-        has_values = load_controller_spec(name).value_ensemble is not None
-        panda = build_robot_model(load_robot_config(robot, arm_prefix=arm_prefix or None,
-                                                    robot_description=description or None))
-        workspace = load_workspace()
-        bounds = MotionBounds(bounds_cfg, panda, load_spheres(collision or None), workspace) if use_bounds else None
-        dtype = torch.float32
-        costs = [BoundsCost(bounds, dtype, device)] if bounds is not None and bounds_cfg.cost_weight > 0 else []
-        self.ctl = make_controller(name, obj, mu=mu if mu > 0.0 else None, device=device,
-                                   model=(model or None) if has_values else None, panda=panda, workspace=workspace,
-                                   dtype=dtype, limit_fraction=limit_fraction, extra_costs=costs)
-        if model and not has_values:
-            self.get_logger().info(f"parameter model '{model}' is ignored by controller '{name}'")
-        if abs(rate * self.ctl.dt - 1.0) > 1e-6:
-            raise ConfigError(f"{rate:g} Hz does not match the controller's period {self.ctl.dt:g} s "
-                              f"(its trajectory knots lie on that grid)", field="rate")
-        self.ctl.warm_up()
+        cfg = ControllerNodeConfig(**declare_parameters(self, parameter_rows()))
+        self.stamp_mode, self.world_frame = cfg.stamp, cfg.world_frame
+        built = assemble(cfg)
+        self.ctl, self.loop = built.controller, built.loop
+        if built.model_ignored:
+            self.get_logger().info(f"parameter model '{cfg.model}' is ignored by controller '{cfg.controller}'")
         self.names = list(self.ctl.panda.config.joint_names)
-        self.loop = ControlLoop(self.ctl, self.ctl.planner(bounds), LoopConfig(
-            stale_timeout=stale, receive_timeout=recv, sync=sync, world_frame=self.world_frame,
-            start_enabled=start_enabled, halt_disables=halt_disables), bounds)
         self.steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.pub_cmd = self.create_publisher(JointTrajectory, "joint_command", RELIABLE)
         self.pub_pose = self.create_publisher(PoseStamped, "/tray/pose", RELIABLE)
         self.pub_twist = self.create_publisher(TwistStamped, "/tray/twist", RELIABLE)
         self.pub_accel = self.create_publisher(AccelStamped, "/tray/accel", RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
+        sync, bounds = cfg.sync, cfg.bounds_config()
         if sync:  # lockstep needs every state (a lost one would stall the simulation)
             self.create_subscription(JointState, "/joint_states", self.on_joint_state, RELIABLE)
             self._reader = None
@@ -222,12 +136,12 @@ class ControllerNode(Node):  # type: ignore[misc]
         self._clock_checked = False
         self._pending: Tick | None = None  #: real time: the next period's message, sent at the next tick
         self.get_logger().info(
-            f"controller '{name}' believing '{obj}'{f' mu {mu:g}' if mu > 0 else ''}, "
-            f"{'sync (a message per joint state)' if sync else f'{rate:g} Hz'}, stamps '{self.stamp_mode}', "
-            f"commit {self.ctl.spec.rolling.commit_periods} periods, torch {device} x{threads}; "
-            f"{'enabled' if start_enabled else 'disabled until ~/enable true'}, limits x{limit_fraction:g}, "
-            f"halt {'disables' if halt_disables else 'waits for a new goal'}, motion bounds "
-            f"{f'on (table z {bounds_cfg.table_height:g} m + {bounds_cfg.table_clearance:g} m)' if bounds else 'off'}")
+            f"controller '{cfg.controller}' believing '{cfg.object}'{f' mu {cfg.mu:g}' if cfg.mu > 0 else ''}, "
+            f"{'sync (a message per joint state)' if sync else f'{cfg.rate:g} Hz'}, stamps '{self.stamp_mode}', "
+            f"commit {self.ctl.spec.rolling.commit_periods} periods, torch {cfg.device} x{cfg.torch_threads}; "
+            f"{'enabled' if cfg.start_enabled else 'disabled until ~/enable true'}, limits x{cfg.limit_fraction:g}, "
+            f"halt {'disables' if cfg.halt_disables else 'waits for a new goal'}, motion bounds "
+            f"{f'on (table z {bounds.table_height:g} m + {bounds.table_clearance:g} m)' if built.bounds else 'off'}")
 
     def t_steady(self) -> float:
         return float(self.steady.now().nanoseconds) * 1e-9
