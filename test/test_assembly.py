@@ -1,0 +1,47 @@
+"""The controller node's parameters as one config (cvmpc_ros.control.assembly), without a graph."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+
+from cvmpc_ros.control.assembly import ControllerNodeConfig, assemble, parameter_rows, parameters_help
+from cvmpc_ros.errors import ConfigError
+
+
+def test_every_field_is_a_declared_documented_parameter() -> None:
+    rows = parameter_rows()
+    names = [r[0] for r in rows]
+    assert len(set(names)) == len(names)
+    assert set(names) == {f.name for f in dataclasses.fields(ControllerNodeConfig)}
+    text = parameters_help()
+    for name, default, _ in rows:
+        assert f"  {name} " in text, name
+        assert type(default) in (str, bool, int, float), name  # a ROS parameter type
+    assert "(default 'mpc-friction')" in text and "(default false)" in text
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("stamp", "later"), ("limit_fraction", 0.0), ("limit_fraction", 1.5), ("torch_threads", 0),
+    ("stale_timeout", 0.0), ("receive_timeout", -1.0), ("rate", 0.0), ("table_clearance", -0.01),
+    ("box_margin", -0.1), ("bounds_cost_weight", -1.0),
+])
+def test_bad_values_name_their_parameter(field: str, value: object) -> None:
+    cfg = dataclasses.replace(ControllerNodeConfig(), **{field: value})
+    with pytest.raises(ConfigError) as e:
+        cfg.validate()
+    assert e.value.field == field
+
+
+def test_assemble_wires_bounds_into_loop_and_braking_tail() -> None:
+    built = assemble(ControllerNodeConfig(controller="mpc-goal", start_enabled=False, halt_disables=True,
+                                          limit_fraction=0.5))
+    assert built.bounds is not None and built.loop.bounds is built.bounds
+    assert built.loop.planner.tail.bounds_excess is not None  # the tail keeps the same bounds
+    assert built.loop.cfg.start_enabled is False and built.loop.cfg.halt_disables is True
+    assert not built.loop.enabled and not built.model_ignored
+    off = assemble(ControllerNodeConfig(controller="mpc-goal", motion_bounds=False, model="some/dir"))
+    assert off.bounds is None and off.loop.planner.tail.bounds_excess is None and off.model_ignored
+    with pytest.raises(ConfigError, match="does not match"):
+        assemble(ControllerNodeConfig(controller="mpc-goal", rate=40.0))
