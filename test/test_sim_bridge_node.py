@@ -307,7 +307,7 @@ def test_lockstep_follows_rolling_trajectories_with_ground_truth_and_reset(ros: 
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize("ros", [True], indirect=True)
+@pytest.mark.parametrize("ros", [(True, "panda"), (True, "fr3")], indirect=True, ids=["panda", "fr3"])
 def test_lockstep_rejects_what_a_jtc_rejects_with_its_reasons(ros: dict[str, Any]) -> None:
     """One message per JTC rejection (wrong and partial joint names, non-increasing
     time_from_start, a moving last point, a non-finite value, a stamped trajectory wholly in the
@@ -389,7 +389,7 @@ def test_lockstep_rejects_what_a_jtc_rejects_with_its_reasons(ros: dict[str, Any
 
 # ---------------------------------------------------------------- real time
 @pytest.mark.ros
-@pytest.mark.parametrize("ros", [False], indirect=True)
+@pytest.mark.parametrize("ros", [(False, "panda"), (False, "fr3")], indirect=True, ids=["panda", "fr3"])
 def test_real_time_states_markers_trajectory_hold_and_reset(ros: dict[str, Any]) -> None:
     """Real time: 500 Hz joint states on a monotonic clock from CLOCK_START, markers; a zero-stamped
     trajectory starts on arrival, is followed and its last point held (JTC); a bad message is
