@@ -154,6 +154,7 @@ def test_eval_one_episode_json(tmp_path) -> None:  # type: ignore[no-untyped-def
                   "--json", str(out), "--plot", str(png)]) == 0
     r = json.loads(out.read_text())
     assert {"controller", "object", "seed", "n_episodes", "success_rate", "metrics", "episodes"} <= set(r)
+    assert r["motion_bounds"] is True  # the loop runs the controller node's motion bounds by default
     assert set(r["metrics"]) >= {"alpha_max_deg", "v_max", "omega_max", "step_ms"}
     ep = r["episodes"][0]
     assert {"goal", "success", "reached", "slip_m", "time_s", "alpha_max_deg", "v_max", "omega_max"} <= set(ep)

@@ -46,6 +46,10 @@ def register(sub: Any) -> None:
     p.add_argument("--tracking", choices=("computed_torque", "franka_pid"), default=None,
                    help="how the simulated arm tracks the trajectory: the ideal computed-torque loop, or "
                         "franka_ros2's effort PID of fr3_arm_controller (default: config/sim.yaml)")
+    p.add_argument("--no-motion-bounds", dest="motion_bounds", action="store_false",
+                   help="run the controller loop without the controller node's motion bounds (default: with "
+                        "them, as the ROS controller runs: every sent knot in the workspace box + 3 cm and "
+                        "above the table, the braking tail kept within them)")
     p.add_argument("--workers", type=int, default=1, help="processes to spread episodes over")
     p.add_argument("--device", default="cpu", help="torch device for the MPC (cpu, cuda)")
     add_robot_argument(p)
@@ -93,7 +97,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = EvalConfig(controller=str(args.controller), object=str(args.object), episodes=args.episodes,
                      seed=args.seed, start=args.start, time_limit=args.time_limit, mu=args.mu,
                      workers=args.workers, device=args.device, model=args.model, lam=args.lam,
-                     members=args.members, weight=args.weight, tracking=args.tracking, robot=str(args.robot))
+                     members=args.members, weight=args.weight, tracking=args.tracking, robot=str(args.robot),
+                     motion_bounds=bool(args.motion_bounds))
     bar = tqdm(total=args.episodes, desc=f"eval {args.controller}", unit="ep", file=sys.stderr)
     n_ok = 0
 

@@ -17,6 +17,7 @@ import torch
 
 from cvmpc_ros.control.controller import WaiterController
 from cvmpc_ros.control.loop import ControlLoop, LoopConfig, Tick
+from cvmpc_ros.control.motion_bounds import MotionBounds
 from cvmpc_ros.errors import InputError
 from cvmpc_ros.evaluation.metrics import (
     GOAL_TOLERANCE,
@@ -79,7 +80,7 @@ class LockstepRun:
     every new goal (the loop's ``goal_seed``)."""
 
     def __init__(self, controller: WaiterController, sim: Simulator, obj: ObjectSpec, *, start: str = "center",
-                 seed: int = 0):
+                 seed: int = 0, bounds: MotionBounds | None = None):
         from sim_bridge.jtc import JtcConfig, TrajectoryExecutor
 
         self.controller, self.sim = controller, sim
@@ -87,8 +88,9 @@ class LockstepRun:
         self.res = sim.reset(object=obj, start=start, seed=seed)  #: the simulator's newest StepResult
         controller.reset(self.res.q)
         controller.mppi.reset(seed=seed)
-        self.loop = ControlLoop(controller, controller.planner(),
-                                LoopConfig(sync=True, goal_tolerance=GOAL_TOLERANCE, rest_tolerance=REST_TOLERANCE))
+        self.loop = ControlLoop(controller, controller.planner(bounds),
+                                LoopConfig(sync=True, goal_tolerance=GOAL_TOLERANCE, rest_tolerance=REST_TOLERANCE),
+                                bounds)
         self.loop.goal_seed = seed
         self.executor = TrajectoryExecutor(JtcConfig(joint_names=tuple(controller.panda.config.joint_names),
                                                      update_period=sim.physics.timestep))
@@ -184,13 +186,15 @@ class GoalJudge:
 def run_episode(controller: WaiterController, sim: Simulator, obj: ObjectSpec, goal: np.ndarray,
                 *, start: str = "center", seed: int = 0, time_limit: float = 8.0,
                 settle_steps: int = 5, keep_trace: bool = False,
-                on_step: Callable[[StepRecord], None] | None = None) -> EpisodeResult:
+                on_step: Callable[[StepRecord], None] | None = None,
+                bounds: MotionBounds | None = None) -> EpisodeResult:
     """Run until the goal is reached (at rest, for ``settle_steps`` control periods), the object
     slips > 2 cm / tips / falls, or ``time_limit`` [s] passes. ``on_step`` sees every period.
 
     The command path is the robot's (:class:`LockstepRun`); the slip is the simulator's, since
-    the reset."""
-    run = LockstepRun(controller, sim, obj, start=start, seed=seed)
+    the reset. ``bounds``: the controller node's motion bounds (every sent knot checked, the braking
+    tail kept within them), None: none."""
+    run = LockstepRun(controller, sim, obj, start=start, seed=seed, bounds=bounds)
     run.set_goal(goal)
     judge = GoalJudge(goal, settle_steps=settle_steps, keep_trace=keep_trace,
                       t_min=min_times(controller, sim, run.res.tray_pos, goal))

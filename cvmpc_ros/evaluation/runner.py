@@ -31,6 +31,20 @@ class EvalConfig:
     weight: float | None = None  #: CV-MPC controllers: value-term weight override
     tracking: str | None = None  #: the simulated arm's joint tracking (None: config/sim.yaml's)
     robot: str = "panda"  #: robot profile: a name of config/robots/ or a YAML path
+    #: the controller node's motion bounds (config/controller.yaml's box margin and table): every
+    #: sent knot checked, the braking tail kept within them — as the ROS controller runs; False: none
+    motion_bounds: bool = True
+
+
+def node_bounds(robot: Any) -> Any:
+    """The motion bounds the controller node runs with by default (config/controller.yaml: the
+    workspace box + 3 cm, the collision spheres 2 cm above the base's plane) for a robot model."""
+    from cvmpc_ros.control.assembly import ControllerNodeConfig
+    from cvmpc_ros.control.motion_bounds import MotionBounds
+    from cvmpc_ros.control.workspace import load_workspace
+    from cvmpc_ros.robot.collision_spheres import load_spheres
+
+    return MotionBounds(ControllerNodeConfig().bounds_config(), robot, load_spheres(None), load_workspace())
 
 
 def start_position(start: str = "center", robot: str = "panda") -> np.ndarray:
@@ -94,6 +108,7 @@ def _init_worker(cfg: EvalConfig, threads: int) -> None:
     _WORKER["ctrl"] = make_controller(cfg.controller, obj, mu=cfg.mu, model=cfg.model, lam=cfg.lam,
                                       members=cfg.members, weight=cfg.weight, device=cfg.device, panda=robot)
     _WORKER["sim"] = Simulator(obj, robot=robot.config, tracking=cfg.tracking)
+    _WORKER["bounds"] = node_bounds(robot) if cfg.motion_bounds else None
     _WORKER["cfg"] = cfg
 
 
@@ -104,7 +119,7 @@ def _run_one(args: tuple[int, list[float]]) -> tuple[int, EpisodeResult]:
     cfg: EvalConfig = _WORKER["cfg"]  # type: ignore[assignment]
     res = run_episode(_WORKER["ctrl"], _WORKER["sim"], _WORKER["obj"], np.array(goal),  # type: ignore[arg-type]
                       start=cfg.start, seed=cfg.seed * 100_003 + i, time_limit=cfg.time_limit,
-                      keep_trace=i < cfg.trace_episodes)
+                      keep_trace=i < cfg.trace_episodes, bounds=_WORKER["bounds"])  # type: ignore[arg-type]
     return i, res
 
 
@@ -158,6 +173,7 @@ def eval_summary(cfg: EvalConfig, episodes: list[EpisodeResult]) -> dict[str, ob
         "controller": cfg.controller, "object": cfg.object, "seed": cfg.seed, "start": cfg.start,
         "mu_nominal": cfg.mu, "time_limit_s": cfg.time_limit, "model": cfg.model, "lam": cfg.lam,
         "members": cfg.members, "weight": cfg.weight, "tracking": tracking_mode(cfg), "robot": cfg.robot,
+        "motion_bounds": cfg.motion_bounds,
     }
     summary.update(summarize(episodes))
     summary["episodes"] = [e.to_json() for e in episodes]

@@ -12,7 +12,7 @@ with what the controller does when timing plays no part.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -51,7 +51,7 @@ def sequence_goals(n: int, seed: int, start: str = "center", robot: str = "panda
 def run_goal_sequence(controller: WaiterController, sim: Simulator, obj: ObjectSpec,
                       goals: Sequence[np.ndarray] | np.ndarray, *, start: str = "center", seed: int = 0,
                       time_limit_per_goal: float = 8.0, settle_steps: int = 5,
-                      keep_trace: bool = False) -> list[EpisodeResult]:
+                      keep_trace: bool = False, bounds: Any = None) -> list[EpisodeResult]:
     """The goals in order after ONE simulator reset (at ``start``), each from wherever the previous
     one ended; one :class:`~cvmpc_ros.evaluation.metrics.EpisodeResult` per goal.
 
@@ -86,7 +86,7 @@ def run_goal_sequence(controller: WaiterController, sim: Simulator, obj: ObjectS
             controller.workspace.check(g)
         except CvmpcError as exc:
             raise InputError(f"goal {g.tolist()}: {exc}") from exc
-    run = LockstepRun(controller, sim, obj, start=start, seed=seed)
+    run = LockstepRun(controller, sim, obj, start=start, seed=seed, bounds=bounds)
     n_steps = round(time_limit_per_goal / controller.dt)
     results: list[EpisodeResult] = []
     for goal in goals:

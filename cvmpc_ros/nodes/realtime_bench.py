@@ -55,6 +55,7 @@ def _lockstep(cfg: BenchConfig, goals: list[np.ndarray], tracking: str, start: s
     import torch
 
     from cvmpc_ros.control.factory import make_controller
+    from cvmpc_ros.evaluation.runner import node_bounds
     from cvmpc_ros.evaluation.sequence import run_goal_sequence
     from cvmpc_ros.objects import load_object
     from sim_bridge.simulator import Simulator
@@ -64,7 +65,8 @@ def _lockstep(cfg: BenchConfig, goals: list[np.ndarray], tracking: str, start: s
     ctl = make_controller(cfg.controller, obj, robot=cfg.robot)
     sim = Simulator(obj, robot=cfg.robot, tracking=tracking)
     return run_goal_sequence(ctl, sim, obj, goals, start=start, seed=ctl.mppi.config.seed,
-                             time_limit_per_goal=cfg.goal_timeout, settle_steps=cfg.settle_steps)
+                             time_limit_per_goal=cfg.goal_timeout, settle_steps=cfg.settle_steps,
+                             bounds=node_bounds(ctl.panda))  # the controller node's, as in real time
 
 
 def run(args: argparse.Namespace) -> int:
