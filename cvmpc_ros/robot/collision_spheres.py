@@ -25,6 +25,7 @@ import torch
 
 from cvmpc_ros.errors import ConfigError
 from cvmpc_ros.paths import config_dir
+from cvmpc_ros.robot.kinematics import joint_axis, skew
 from cvmpc_ros.robot.model import PandaModel
 from cvmpc_ros.yamlio import Fields, load_yaml
 
@@ -70,21 +71,6 @@ def load_spheres(path: str | Path | None = None) -> tuple[Sphere, ...]:
     return tuple(out)
 
 
-def _skew(u: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
-
-
-def _axis(joint: object) -> np.ndarray:
-    name = joint.shortname()  # type: ignore[attr-defined]
-    axes = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
-    if name in axes:
-        return np.array(axes[name])
-    if name == "JointModelRevoluteUnaligned":
-        ax = np.array(joint.axis, dtype=np.float64)  # type: ignore[attr-defined]
-        return ax / np.linalg.norm(ax)
-    raise ValueError(f"unsupported joint type {name}: only revolute joints are handled")
-
-
 class SphereKinematics:
     """World centres of :class:`Sphere` s for batches of joint states (module docstring).
 
@@ -108,7 +94,7 @@ class SphereKinematics:
             if model.parents[j] != j - 1:
                 raise ValueError("SphereKinematics expects joint j's parent to be joint j-1")
             M = model.jointPlacements[j]
-            K = _skew(_axis(model.joints[j]))
+            K = skew(joint_axis(model.joints[j]))
             Rp = np.array(M.rotation)
             k0.append(Rp)
             k1.append(Rp @ K)

@@ -41,7 +41,7 @@ class TrayState(NamedTuple):
     alpha: torch.Tensor  #: (..., 3) [rad/s^2] angular acceleration
 
 
-def _joint_axis(joint: object) -> np.ndarray:
+def joint_axis(joint: object) -> np.ndarray:
     """Unit rotation axis of a Pinocchio revolute joint model, in its own frame."""
     name = joint.shortname()  # type: ignore[attr-defined]
     axes = {"JointModelRX": (1.0, 0.0, 0.0), "JointModelRY": (0.0, 1.0, 0.0), "JointModelRZ": (0.0, 0.0, 1.0)}
@@ -53,7 +53,8 @@ def _joint_axis(joint: object) -> np.ndarray:
     raise ValueError(f"unsupported joint type {name}: only revolute joints are handled")
 
 
-def _skew(u: np.ndarray) -> np.ndarray:
+def skew(u: np.ndarray) -> np.ndarray:
+    """(3, 3) the cross-product matrix of u (3,): skew(u) @ x = u x x."""
     return np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
 
 
@@ -78,8 +79,8 @@ class TrayKinematics:
             if model.parents[j] != j - 1:
                 raise ValueError("TrayKinematics expects joint j's parent to be joint j-1")
             M = model.jointPlacements[j]
-            axis = _joint_axis(model.joints[j])
-            K = _skew(axis)
+            axis = joint_axis(model.joints[j])
+            K = skew(axis)
             Rp = np.array(M.rotation)
             # Rp @ Rot(axis, q) = Rp + sin(q) Rp K + (1 - cos(q)) Rp K^2   (Rodrigues)
             k0.append(Rp)
