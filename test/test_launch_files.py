@@ -255,6 +255,43 @@ def _arg(v: Any) -> str:
     return str(v)
 
 
+def _topics(client: Any, name: str, ns: str) -> tuple[set[str], set[str]] | None:
+    """(publisher topics, subscriber topics) of a remote node, None while discovery has not found it
+    (rclpy raises NodeNameNonExistentError then)."""
+    from rclpy._rclpy_pybind11 import NodeNameNonExistentError
+
+    try:
+        return ({t for t, _ in client.get_publisher_names_and_types_by_node(name, ns)},
+                {t for t, _ in client.get_subscriber_names_and_types_by_node(name, ns)})
+    except NodeNameNonExistentError:
+        return None
+
+
+def _settled_topics(client: Any, ex: Any, name: str, ns: str, what: str,
+                    need_pubs: bool = True) -> tuple[set[str], set[str]]:
+    """A remote node's topics once discovery shows it with subscriptions (and publishers) and two
+    reads 0.3 s apart agree (its endpoints are announced one by one)."""
+    import time
+
+    seen: list[tuple[set[str], set[str]] | None] = [None]
+
+    def settled() -> bool:
+        now = _topics(client, name, ns)
+        if now is None or not now[1] or (need_pubs and not now[0]):
+            return False
+        before, seen[0] = seen[0], now
+        if before != now:
+            t_end = time.monotonic() + 0.3
+            while time.monotonic() < t_end:
+                ex.spin_once(timeout_sec=0.05)
+            return False
+        return True
+
+    spin_until(ex, settled, 20.0, what)
+    assert seen[0] is not None
+    return seen[0]
+
+
 @pytest.fixture(scope="module")
 def declared(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[list[DeclaredNode], dict[str, Any]]]:
     """The nodes of both launch files (the real one with the demonstrator), each distinct one started
@@ -300,15 +337,10 @@ def declared(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[list[De
 
                 got = {k: parameter_value_to_python(v) for k, v in zip(keys, fut.result().values, strict=True)}
                 ns = f"/{n.namespace}" if n.namespace else "/"
-                spin_until(ex, lambda b=n.name, s=ns: bool(client.get_publisher_names_and_types_by_node(b, s)),
-                           20.0, f"{base} in the graph")
-                pubs = {t for t, _ in client.get_publisher_names_and_types_by_node(n.name, ns)}
-                subs = {t for t, _ in client.get_subscriber_names_and_types_by_node(n.name, ns)}
+                pubs, subs = _settled_topics(client, ex, n.name, ns, f"{base} in the graph")
                 if n.executable == "controller":  # it takes the joint states on a reader node of its own
                     reader = f"{n.name}_state_reader"
-                    spin_until(ex, lambda r=reader, s=ns: bool(client.get_subscriber_names_and_types_by_node(r, s)),
-                               20.0, f"{reader} in the graph")
-                    subs |= {t for t, _ in client.get_subscriber_names_and_types_by_node(reader, ns)}
+                    subs |= _settled_topics(client, ex, reader, ns, f"{reader} in the graph", need_pubs=False)[1]
                 reports[n.executable] = {"names": names, "values": got, "pubs": pubs, "subs": subs}
     finally:
         for name, p in procs.items():
