@@ -45,3 +45,18 @@ def test_assemble_wires_bounds_into_loop_and_braking_tail() -> None:
     assert off.bounds is None and off.loop.planner.tail.bounds_excess is None and off.model_ignored
     with pytest.raises(ConfigError, match="does not match"):
         assemble(ControllerNodeConfig(controller="mpc-goal", rate=40.0))
+
+
+def test_params_files_load_as_the_node_config(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The shipped params files give the configs the node runs (what `cvmpc eval` takes its motion
+    bounds from); a key the node does not declare is an error naming it."""
+    sim = ControllerNodeConfig.from_params_file()
+    real = ControllerNodeConfig.from_params_file("config/controller_real.yaml")
+    assert sim.motion_bounds and sim.start_enabled and sim.bounds_cost_weight == 0.0
+    assert (real.start_enabled, real.halt_disables, real.limit_fraction) == (False, True, 0.5)
+    assert real.table_clearance == 0.05 and real.box_margin == 0.02
+    bad = tmp_path / "c.yaml"
+    bad.write_text("controller:\n  ros__parameters:\n    table_hieght: 0.7\n")
+    with pytest.raises(ConfigError) as e:
+        ControllerNodeConfig.from_params_file(bad)
+    assert e.value.field == "controller.ros__parameters.table_hieght"

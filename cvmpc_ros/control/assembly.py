@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import textwrap
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import torch
@@ -22,10 +23,11 @@ from cvmpc_ros.control.motion_bounds import BoundsCost, MotionBounds, MotionBoun
 from cvmpc_ros.control.spec import load_controller_spec
 from cvmpc_ros.control.workspace import load_workspace
 from cvmpc_ros.errors import ConfigError
+from cvmpc_ros.paths import config_dir
 from cvmpc_ros.robot.collision_spheres import load_spheres
 from cvmpc_ros.robot.config import load_robot_config
 from cvmpc_ros.robot.model import build_robot_model
-from cvmpc_ros.yamlio import check_ranges, ranged
+from cvmpc_ros.yamlio import Fields, check_ranges, load_yaml, ranged
 
 STAMP_MODES = ("robot", "zero")
 
@@ -65,6 +67,21 @@ class ControllerNodeConfig:
         check_ranges(self)
         if self.stamp not in STAMP_MODES:
             raise ConfigError(f"must be 'robot' or 'zero', got '{self.stamp}'", field="stamp")
+
+    @classmethod
+    def from_params_file(cls, path: str | Path | None = None) -> ControllerNodeConfig:
+        """The values of a controller params file (``controller: ros__parameters:``; default
+        config/controller.yaml), the defaults for what it leaves out; an unknown key is an error."""
+        p = Path(path) if path is not None else config_dir() / "controller.yaml"
+        f = Fields(load_yaml(p), p).sub("controller").sub("ros__parameters")
+        known = {fl.name for fl in fields(cls)}
+        for key in f.data:
+            if key not in known:
+                raise ConfigError("not a parameter of the controller node", path=p,
+                                  field=f"controller.ros__parameters.{key}")
+        cfg = cls(**dict(f.data))
+        cfg.validate()
+        return cfg
 
     def bounds_config(self) -> MotionBoundsConfig:
         cfg = MotionBoundsConfig(table_height=self.table_height, table_clearance=self.table_clearance,

@@ -155,10 +155,6 @@ class BrakingTail:
                          axis=(1, 2))
                   & np.all((vel >= np.minimum(v_lo, v0) - 1e-9) & (vel <= np.maximum(v_hi, v0) + 1e-9), axis=(1, 2)))
         ok = ok_dyn & ok_arm
-        # within the full datasheet limits (not only the braking fractions): what a stop may use to
-        # keep the motion bounds
-        ok_full = ok_arm & (np.all(np.abs(acc) <= self.a_full + 1e-9, axis=(1, 2))
-                            & np.all(np.abs(jerk) <= self.j_full + 1e-9, axis=(1, 2)))
         cands = [n for n, good in zip(self.ladder, ok, strict=True) if good]
         if not cands:  # give up acceleration/jerk before positions/velocities; else the least travel
             cands = ([n for n, good in zip(self.ladder, ok_arm, strict=True) if good]
@@ -181,6 +177,10 @@ class BrakingTail:
             i = len(cands) - 1 if i < len(cands) - 1 and i + stride >= len(cands) else i + stride
             stride *= 2
         if self.bounds_excess is not None:
+            # within the full datasheet limits (not only the braking fractions): what a stop may use
+            # to keep the motion bounds
+            ok_full = ok_arm & (np.all(np.abs(acc) <= self.a_full + 1e-9, axis=(1, 2))
+                                & np.all(np.abs(jerk) <= self.j_full + 1e-9, axis=(1, 2)))
             harder = [n for n, good in zip(self.ladder, ok_full, strict=True) if good]
             kept, in_bounds = self._within_bounds(q0, v0, a0, sorted(set(cands) | set(harder)), chosen)
             # a shorter stop than the object check chose gives up the object (and maybe the fractions)

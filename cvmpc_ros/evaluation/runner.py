@@ -37,14 +37,15 @@ class EvalConfig:
 
 
 def node_bounds(robot: Any) -> Any:
-    """The motion bounds the controller node runs with by default (config/controller.yaml: the
-    workspace box + 3 cm, the collision spheres 2 cm above the base's plane) for a robot model."""
+    """The motion bounds the controller node runs with by default — those of config/controller.yaml
+    (its box margin, table height and clearance, collision file) — for a robot model."""
     from cvmpc_ros.control.assembly import ControllerNodeConfig
     from cvmpc_ros.control.motion_bounds import MotionBounds
     from cvmpc_ros.control.workspace import load_workspace
     from cvmpc_ros.robot.collision_spheres import load_spheres
 
-    return MotionBounds(ControllerNodeConfig().bounds_config(), robot, load_spheres(None), load_workspace())
+    node = ControllerNodeConfig.from_params_file()
+    return MotionBounds(node.bounds_config(), robot, load_spheres(node.collision or None), load_workspace())
 
 
 def start_position(start: str = "center", robot: str = "panda") -> np.ndarray:

@@ -12,7 +12,7 @@ with what the controller does when timing plays no part.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from cvmpc_ros.evaluation.metrics import EpisodeResult
 from cvmpc_ros.objects import ObjectSpec
 
 if TYPE_CHECKING:
+    from cvmpc_ros.control.motion_bounds import MotionBounds
     from sim_bridge.simulator import Simulator
 
 
@@ -51,7 +52,7 @@ def sequence_goals(n: int, seed: int, start: str = "center", robot: str = "panda
 def run_goal_sequence(controller: WaiterController, sim: Simulator, obj: ObjectSpec,
                       goals: Sequence[np.ndarray] | np.ndarray, *, start: str = "center", seed: int = 0,
                       time_limit_per_goal: float = 8.0, settle_steps: int = 5,
-                      keep_trace: bool = False, bounds: Any = None) -> list[EpisodeResult]:
+                      keep_trace: bool = False, bounds: MotionBounds | None = None) -> list[EpisodeResult]:
     """The goals in order after ONE simulator reset (at ``start``), each from wherever the previous
     one ended; one :class:`~cvmpc_ros.evaluation.metrics.EpisodeResult` per goal.
 

@@ -115,7 +115,7 @@ class ControllerNode(Node):  # type: ignore[misc]
         self.pub_twist = self.create_publisher(TwistStamped, "/tray/twist", RELIABLE)
         self.pub_accel = self.create_publisher(AccelStamped, "/tray/accel", RELIABLE)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", RELIABLE)
-        sync, bounds = cfg.sync, cfg.bounds_config()
+        sync = cfg.sync
         if sync:  # lockstep needs every state (a lost one would stall the simulation)
             self.create_subscription(JointState, "/joint_states", self.on_joint_state, RELIABLE)
             self._reader = None
@@ -141,7 +141,7 @@ class ControllerNode(Node):  # type: ignore[misc]
             f"commit {self.ctl.spec.rolling.commit_periods} periods, torch {cfg.device} x{cfg.torch_threads}; "
             f"{'enabled' if cfg.start_enabled else 'disabled until ~/enable true'}, limits x{cfg.limit_fraction:g}, "
             f"halt {'disables' if cfg.halt_disables else 'waits for a new goal'}, motion bounds "
-            f"{f'on (table z {bounds.table_height:g} m + {bounds.table_clearance:g} m)' if built.bounds else 'off'}")
+            f"{f'on (table z {cfg.table_height:g} m + {cfg.table_clearance:g} m)' if built.bounds else 'off'}")
 
     def t_steady(self) -> float:
         return float(self.steady.now().nanoseconds) * 1e-9
