@@ -295,6 +295,12 @@ def test_killed_bridge_halts_and_restart_resumes(graph: Graph) -> None:
     # fresh states from the new bridge alone do not resume
     g.spin_until(lambda: "new goal" in g.diag[-1]["reason"], 60.0, "'waiting for a new goal'")
     assert g.diag[-1]["status"] == "halted-stale-state"
+    # lockstep: a command sent before discovery matched the new bridge's subscription is lost and the
+    # simulation waits for it (stale again after receive_timeout): wait until the graph shows it
+    g.spin_until(lambda: any(i.node_name == "sim_bridge" for i in g.node.get_subscriptions_info_by_topic(
+        "/joint_command")), 20.0, "the new sim_bridge's joint_command subscription")
+    t_settle = time.monotonic() + 0.5
+    g.spin_until(lambda: time.monotonic() > t_settle, 5.0, "discovery to settle")
     n_cmd, n_tray = len(g.cmd_stamps), len(g.tray)
     g.send_goal(GOAL)
     g.wait_status("moving", 10.0)
