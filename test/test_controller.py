@@ -95,6 +95,39 @@ def test_noise_basis_maps_unit_coordinates_to_tray_accelerations(panda) -> None:
             assert np.allclose(J @ M[:, :6], np.linalg.inv(W), atol=0.1)
 
 
+def test_guide_actions_brake_every_joint_together_within_half_the_bounds(panda) -> None:  # type: ignore[no-untyped-def]
+    """PandaRollout.guide_actions: guide k stops the arm from a random joint velocity along the start
+    velocity's direction (every joint at the same fraction of its speed), at rest (< 1e-12 rad/s) once
+    its braking ends and until the horizon's end, within 2^k times the shortest stop at half the
+    action bounds plus one step; none exceeds half the bounds. With a start acceleration the stop is
+    still exact."""
+    ctrl = make_controller("mpc-friction", "cube", panda=panda, dtype=torch.float64)
+    ro = ctrl.rollout
+    rng = np.random.default_rng(5)
+    q0 = torch.tensor(panda.config.home_q("center"))
+    dq0 = torch.tensor(rng.uniform(-0.6, 0.6, 7))
+    zero3 = torch.zeros(3, dtype=torch.float64)
+    g = ro.guide_actions(RolloutState(q=q0, dq=dq0, goal=zero3), 3)
+    assert g.shape == (3, ro.horizon, 7)
+    lim = ro.action_bounds[1]
+    assert bool((g.abs() <= 0.5 * lim + 1e-12).all())
+    t0 = float((dq0.abs() / (0.5 * lim)).max())
+    _, dq = ro.integrate(q0, dq0, g)
+    for k in range(3):
+        ratio = dq[k] / dq0  # (H, 7): the same fraction for every joint
+        assert torch.allclose(ratio, ratio[:, :1].expand_as(ratio), atol=1e-12)
+        rest = int((ratio[:, 0].abs() > 1e-12).nonzero().max()) + 1  # the first knot of the rest
+        assert bool((dq[k, rest:].abs() < 1e-12).all()) and bool((g[k, rest:] == 0.0).all()), k
+        assert float(ro.t[rest]) <= t0 * 2**k + 2 * float(ro.dt[rest]) and rest < ro.horizon - 1, k
+        assert float(ratio[: rest - 1, 0].min()) > 0.0, k  # moving until then, no reversal
+    a0 = torch.tensor(rng.uniform(-1.0, 1.0, 7))
+    g = ro.guide_actions(RolloutState(q=q0, dq=dq0, goal=zero3, ddq=a0), 2)
+    _, dq = ro.integrate(q0, dq0, g, a0)
+    assert bool((dq[:, -1].abs() < 1e-12).all())
+    assert torch.equal(ro.guide_actions(RolloutState(q=q0, dq=torch.zeros(7, dtype=torch.float64), goal=zero3), 2),
+                       torch.zeros(2, ro.horizon, 7, dtype=torch.float64))
+
+
 def test_every_shipped_controller_builds_its_cost_terms(panda) -> None:  # type: ignore[no-untyped-def]
     """The terms each shipped controller actually builds (by their ``name``), with their weights."""
     assert controller_names() == sorted(OWN_TERMS)

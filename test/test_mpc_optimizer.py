@@ -529,3 +529,66 @@ def test_shaped_noise_needs_a_rollout_with_a_basis_and_checks_its_shape() -> Non
     zero = torch.zeros(2)
     with pytest.raises(InputError, match="noise_basis returned shape"):
         mppi.optimize((zero, zero))
+
+
+class GuidedDoubleIntegrator(DoubleIntegrator):
+    """The double integrator proposing fixed guide sequences (``guide_actions``), counting calls."""
+
+    def __init__(self, guides: torch.Tensor, *args: Any, **kw: Any):
+        super().__init__(*args, **kw)
+        self.guides = guides
+        self.calls = 0
+
+    def guide_actions(self, state: Any, n: int) -> torch.Tensor:
+        self.calls += 1
+        return self.guides[:n]
+
+
+def test_guide_particles_are_evaluated_every_iteration_and_can_win() -> None:
+    """A cost whose optimum (a = 2 at every step) lies 20 std from the mean: the guide proposing it
+    is in the particle set of both iterations (asked once per optimize), clamped to the bounds, and
+    the mean lands on it; without the guide the mean cannot get near it in one call."""
+    target = torch.full((6, 2), 2.0)
+    roll = FnRollout(2, lambda a: (a - target).square().sum(-1) * 100.0)
+    guides = torch.stack([target, torch.full((6, 2), 9.0)])  # the second is clamped to the bound 3
+
+    class Guided(FnRollout):
+        calls = 0
+
+        def guide_actions(self, state: Any, n: int) -> torch.Tensor:
+            Guided.calls += 1
+            return guides[:n].clone()
+
+    bounds = (torch.full((2,), -3.0), torch.full((2,), 3.0))
+    kw: dict[str, Any] = dict(num_particles=32, horizon=6, init_std=0.1, beta=0.01, iterations=2, seed=0,
+                              step_size_mean=1.0)
+    guided = Guided(2, roll.fn, bounds)
+    rec = Recorder(guided)
+    rec.guide_actions = guided.guide_actions  # type: ignore[attr-defined]
+    mppi = MPPI(MPPIConfig(**kw, guide_particles=2), rec)
+    mean, _ = mppi.optimize(None)
+    assert Guided.calls == 1 and len(rec.actions) == 2
+    for acts in rec.actions:
+        got = acts[mppi._sl_guide]
+        assert torch.equal(got[0], target) and torch.equal(got[1], torch.full((6, 2), 3.0))
+    assert float((mean - target).abs().max()) < 1e-3
+    plain = MPPI(MPPIConfig(**kw), FnRollout(2, roll.fn, bounds))
+    assert float((plain.optimize(None)[0] - target).abs().min()) > 1.0
+    assert MPPIConfig(**kw, guide_particles=2).num_sampled == MPPIConfig(**kw).num_sampled - 2
+
+
+def test_guide_particles_need_a_rollout_with_guides_and_check_their_shape(tmp_path: Any) -> None:
+    cfg = MPPIConfig(num_particles=16, horizon=4, guide_particles=2)
+    with pytest.raises(ConfigError, match="guide_actions"):
+        MPPI(cfg, DoubleIntegrator((0.1, 0.2)))
+    zero = torch.zeros(2)
+    mppi = MPPI(cfg, GuidedDoubleIntegrator(torch.zeros(2, 5, 2), (0.1, 0.2)))  # H 5, not 4
+    with pytest.raises(InputError, match="guide_actions returned shape"):
+        mppi.optimize((zero, zero))
+    for bad in (-1, True, 1.5):
+        with pytest.raises(ConfigError, match="guide_particles"):
+            MPPIConfig(num_particles=16, horizon=4, guide_particles=bad)  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="2 guide"):
+        MPPIConfig(num_particles=4, horizon=4, guide_particles=2)
+    with pytest.raises(ConfigError, match=r"mppi\.guide_particles"):
+        MPPIConfig.from_mapping({"guide_particles": -2}, path=tmp_path / "c.yaml", prefix="mppi.")

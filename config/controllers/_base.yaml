@@ -16,6 +16,7 @@ mppi:
   null_act_frac: 0.01
   num_best_keep: 1
   iterations: 2             # two MPPI iterations per period: the final settle (docs/agile-motion.md)
+  guide_particles: 4        # braking sequences proposed by the rollout: the stop the Gaussian rarely draws (docs/agile-motion.md)
 rollout: {dt: 0.02, n_uniform: 10, dt_max: 0.1}
 # the goal: distance, a level tray at rest near it, and the approach profile (cvmpc_ros/control/costs/goal.py):
 # v_ref = min(0.7 m/s, sqrt(2 * 1.5 m/s^2 * d), d / 0.15 s) toward the goal, its error priced pseudo-Huber

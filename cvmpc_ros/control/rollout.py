@@ -84,6 +84,11 @@ class PandaRollout:
         self._basis_w = torch.tensor([1.0, 1.0, 1.0, basis_radius, basis_radius, basis_radius], dtype=dt,
                                      device=dev).unsqueeze(-1)  # (6, 1) W
         self._basis_damp = basis_damping**2 * torch.eye(6, dtype=dt, device=dev)
+        # guide_actions: braking on knots 0..m (0-based) changes the velocity by -c S_m, S_m =
+        # dt_0/2 + dt_1 + ... + dt_m + dt_{m+1}/2 (the last half ramp is absent at m = H-1)
+        nxt = torch.cat([self.dt[1:], self.dt.new_zeros(1)])
+        self._brake_time = self.dt[0] / 2.0 + torch.cumsum(self.dt, 0) - self.dt[0] + nxt / 2.0  # (H,) [s]
+        self._knots = torch.arange(H, device=dev)
 
     def noise_basis(self, state: RolloutState) -> torch.Tensor:
         """(nq, nq) the sampling basis M at the start state: its first 6 columns are the damped
@@ -97,6 +102,24 @@ class PandaRollout:
         pinv = jw.T @ torch.linalg.inv(jw @ jw.T + self._basis_damp)  # (nq, 6)
         null = torch.linalg.svd(jw, full_matrices=True).Vh[-1]  # (nq,) unit, W J null = 0
         return torch.cat([pinv, null.unsqueeze(-1)], dim=1)
+
+    def guide_actions(self, state: RolloutState, n: int) -> torch.Tensor:
+        """(n, H, nq) [rad/s^2] braking sequences: guide k holds the acceleration -c_k on its first m_k
+        knots and zero after, c_k chosen so that the rollout's integration (linear ramps between
+        knots, from the start acceleration) is exactly at rest from knot m_k + 1 on; m_k is the
+        fewest knots whose braking time S_m (the ramps' effective duration) reaches T_k = 2^k T_0, T_0
+        the shortest stop at half the action bounds (at least one step). From rest with zero start
+        acceleration every joint keeps its share of the start velocity: a straight stop in joint
+        space, which the Gaussian around a moving mean rarely draws, and near the goal the motion
+        that ends the arm's drift in its self-motion."""
+        dq0 = state.dq.to(dtype=self.dt.dtype, device=self.dt.device)
+        a0 = torch.zeros_like(dq0) if state.ddq is None else state.ddq.to(dtype=dq0.dtype, device=dq0.device)
+        t0 = torch.clamp((dq0.abs() / (0.5 * self.action_bounds[1])).max(), min=float(self.dt[0]))
+        t_stop = t0 * 2.0 ** torch.arange(n, dtype=dq0.dtype, device=dq0.device)  # (n,) [s]
+        m = torch.clamp(torch.searchsorted(self._brake_time, t_stop), max=self.horizon - 1)  # (n,) last on-knot
+        c = (dq0 + self._dt_col[0] / 2.0 * a0) / self._brake_time[m].unsqueeze(-1)  # (n, nq)
+        on = self._knots.unsqueeze(0) <= m.unsqueeze(-1)  # (n, H)
+        return torch.where(on.unsqueeze(-1), -c.unsqueeze(1), torch.zeros((), dtype=dq0.dtype))
 
     def integrate(
         self, q0: torch.Tensor, dq0: torch.Tensor, ddq: torch.Tensor, ddq0: torch.Tensor | None = None

@@ -82,6 +82,19 @@ class ShapedRollout(Rollout, Protocol):
     def noise_basis(self, state: Any) -> torch.Tensor: ...
 
 
+@runtime_checkable
+class GuidedRollout(Rollout, Protocol):
+    """A :class:`Rollout` that proposes particles of its own (``MPPIConfig.guide_particles``).
+
+    ``guide_actions(state, n)`` returns ``n`` action sequences ``(n, H, nu)`` (device/dtype of the
+    optimizer) that are evaluated beside the sampled ones in every iteration of the call — e.g. a
+    problem's known good manoeuvre (a braking sequence) that the Gaussian around the mean rarely
+    draws. Called once per :meth:`MPPI.optimize`; the sequences are clamped to the bounds.
+    """
+
+    def guide_actions(self, state: Any, n: int) -> torch.Tensor: ...
+
+
 @dataclass(frozen=True)
 class MPPIConfig:
     """Settings of :class:`MPPI` (defaults: STORM's Franka settings where it has one)."""
@@ -103,6 +116,8 @@ class MPPIConfig:
     null_act_frac: float = 0.01  #: fraction of N that are all-zero sequences (≥ 1 if > 0)
     num_best_keep: int = 1  #: lowest-cost sequences of the last iteration re-evaluated as particles
     keep_mean: bool = True  #: also evaluate the current mean sequence itself as a particle
+    #: particles proposed by the rollout (:class:`GuidedRollout`), re-proposed every optimize() call
+    guide_particles: int = 0
     iterations: int = 1  #: MPPI iterations per optimize() call (per control step)
     shift_fill: str = "repeat"  #: shift(): new last step repeats the last action, or 'zero'
     #: sample in the rollout's basis: a = mean + M(state) (std ⊙ ε), M = rollout.noise_basis(state)
@@ -124,9 +139,10 @@ class MPPIConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise bad(name, f"must be an integer >= 1, got {v!r}")
-        nk = self.num_best_keep
-        if isinstance(nk, bool) or not isinstance(nk, int) or nk < 0:
-            raise bad("num_best_keep", f"must be an integer >= 0, got {self.num_best_keep!r}")
+        for name in ("num_best_keep", "guide_particles"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise bad(name, f"must be an integer >= 0, got {v!r}")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise bad("seed", f"must be an integer, got {self.seed!r}")
 
@@ -169,7 +185,7 @@ class MPPIConfig:
             raise bad(
                 "num_particles",
                 f"{self.num_particles} particles leave none to sample after {self.num_null} null, "
-                f"{self.num_best_keep} kept and {int(self.keep_mean)} mean particles",
+                f"{self.num_best_keep} kept, {self.guide_particles} guide and {int(self.keep_mean)} mean particles",
             )
 
     # --- derived counts ---------------------------------------------------------------------
@@ -183,7 +199,8 @@ class MPPIConfig:
     @property
     def num_sampled(self) -> int:
         """Particles drawn as mean + noise."""
-        return self.num_particles - self.num_null - self.num_best_keep - int(self.keep_mean)
+        return (self.num_particles - self.num_null - self.num_best_keep - self.guide_particles
+                - int(self.keep_mean))
 
     # --- YAML -------------------------------------------------------------------------------
     @classmethod
@@ -224,6 +241,7 @@ class MPPIConfig:
             null_act_frac=f.float("null_act_frac", d.null_act_frac, ge=0.0),
             num_best_keep=f.int("num_best_keep", d.num_best_keep, ge=0),
             keep_mean=f.bool("keep_mean", d.keep_mean),
+            guide_particles=f.int("guide_particles", d.guide_particles, ge=0),
             iterations=f.int("iterations", d.iterations, ge=1),
             shift_fill=f.str("shift_fill", d.shift_fill, choices=SHIFT_FILLS),
             shaped_noise=f.bool("shaped_noise", d.shaped_noise),
@@ -286,6 +304,7 @@ class MPPI:
         self.n_sampled = config.num_sampled
         self.n_null = config.num_null
         self.n_keep = config.num_best_keep
+        self.n_guide = config.guide_particles
         self.n_mean = int(config.keep_mean)
 
         self._init_std = _as_float_tensor(config.init_std, nu, "init_std", self.device, dtype)
@@ -333,6 +352,13 @@ class MPPI:
             self._basis_of = rollout.noise_basis
             self._sample = self._sample_shaped
             self._coords = self._shaped_coords
+        self._guides_of: Callable[[Any], torch.Tensor | None] = _no_basis
+        if self.n_guide > 0:
+            if not isinstance(rollout, GuidedRollout):
+                raise ConfigError(f"guide_particles needs a rollout with guide_actions(state, n); "
+                                  f"{type(rollout).__name__} has none")
+            n_guide, guided = self.n_guide, rollout
+            self._guides_of = lambda state: guided.guide_actions(state, n_guide)
         eye = torch.eye(nu, device=self.device, dtype=dtype)
         self._basis = eye  #: (nu, nu) M of the current optimize() (shaped_noise)
         self._basis_inv = eye
@@ -342,13 +368,16 @@ class MPPI:
             self._cov_step if self._s_cov > 0.0 else _no_cov_step
         )
 
-        # particle buffer: [sampled | null | kept | mean]
+        # particle buffer: [sampled | null | guides | kept | mean]
         self._actions = torch.zeros(self.N, self.H, nu, device=self.device, dtype=dtype)
         i0 = self.n_sampled
+        i1 = i0 + self.n_null
+        i2 = i1 + self.n_guide
         self._sl_sampled = slice(0, i0)
-        self._sl_null = slice(i0, i0 + self.n_null)
-        self._sl_keep = slice(i0 + self.n_null, i0 + self.n_null + self.n_keep)
-        self._sl_mean = slice(i0 + self.n_null + self.n_keep, self.N)
+        self._sl_null = slice(i0, i1)
+        self._sl_guide = slice(i1, i2)
+        self._sl_keep = slice(i2, i2 + self.n_keep)
+        self._sl_mean = slice(i2 + self.n_keep, self.N)
         self._null = torch.zeros(self.n_null, self.H, nu, device=self.device, dtype=dtype)
         self._clamp(self._null)
 
@@ -493,6 +522,14 @@ class MPPI:
                                  f"({self.nu}, {self.nu})")
             self._basis = basis.to(device=self.device, dtype=self.dtype)
             self._basis_inv = torch.linalg.inv(self._basis)
+        guides = self._guides_of(state)
+        if guides is not None:
+            if guides.shape != (self.n_guide, self.H, self.nu):
+                raise InputError(f"rollout.guide_actions returned shape {tuple(guides.shape)}, expected "
+                                 f"({self.n_guide}, {self.H}, {self.nu})")
+            g = self._actions[self._sl_guide]
+            g.copy_(guides)
+            self._clamp(g)
         stats = self._iterate(state)
         for _ in range(self.config.iterations - 1):
             stats = self._iterate(state)
