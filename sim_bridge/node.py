@@ -2,9 +2,10 @@
 robot and its Jazzy ``joint_trajectory_controller`` (:class:`sim_bridge.jtc.TrajectoryExecutor`).
 
 The logic (the robot clock and ``~/reset``'s clock grid, real-time and lockstep stepping, what is
-published when) is :mod:`sim_bridge.bridge`'s; this file declares the parameters, wires the topics
-(all reliable, keep-last depth 10), the real-time thread and the service, converts messages and logs
-JTC's rejections (a new kind always, repeats throttled). Interfaces: :data:`HELP` (``--help``).
+published when) is :mod:`sim_bridge.bridge`'s, the parameter table and what it builds
+:mod:`sim_bridge.assembly`'s; this file declares the parameters, wires the topics (all reliable,
+keep-last depth 10), the real-time thread and the service, converts messages and logs JTC's
+rejections (a new kind always, repeats throttled). Interfaces: :data:`HELP` (``--help``).
 """
 
 from __future__ import annotations
@@ -15,7 +16,6 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
 
 from cvmpc_ros.nodes.runtime import spin_node
 
@@ -67,24 +67,6 @@ Parameters (--ros-args -p NAME:=VALUE, or --params-file config/sim_bridge.yaml):
   marker_rate        [Hz] /sim/markers rate (default 10)
 """
 
-#: (name, default, description[, lo, hi]) of the node's parameters (more in HELP)
-PARAMS: tuple[tuple[Any, ...], ...] = (
-    ("robot", "panda", "robot profile: a name of config/robots/ or a YAML path"),
-    ("arm_prefix", "", "joint name prefix ('': the profile's, panda_ / fr3_)"),
-    ("object", "cube", "object name or YAML path"),
-    ("start", "center", "'center' or 'left'"),
-    ("sync", False, "lockstep mode"),
-    ("tracking", "computed_torque", "joint controller: 'computed_torque' or 'franka_pid'"),
-    ("interpolate_from_desired_state", True,
-     "JTC: splice new trajectories onto the desired state (else the measured one)"),
-    ("allow_nonzero_velocity_at_trajectory_end", False, "JTC: accept a last point with velocity"),
-    ("cmd_timeout", 0.0, "[s] JTC: hold the measured position this long after the last point (0: off)", 0.0, 1e9),
-    ("joint_state_rate", 500.0, "[Hz] /joint_states rate (real time)", 1.0, 1000.0),
-    ("marker_rate", 10.0, "[Hz] /sim/markers rate", 0.1, 1000.0),
-    ("clock_rate", 100.0, "[Hz] real time: /clock rate, at most joint_state_rate", 1.0, 1000.0),
-)
-
-
 def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
     from rclpy.utilities import remove_ros_args
 
@@ -109,12 +91,10 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
     from cvmpc_ros.errors import CvmpcError
     from cvmpc_ros.nodes import conversions as cv
     from cvmpc_ros.nodes.parameters import declare_parameters
-    from cvmpc_ros.robot.config import load_robot_config
-    from sim_bridge.bridge import BridgeConfig, BridgeCore, Pacer, Publication, RejectionLog, run_paced
+    from sim_bridge.assembly import PARAMS, build_core
+    from sim_bridge.bridge import Pacer, Publication, RejectionLog, run_paced
     from sim_bridge.jtc import TrajectoryRejected
     from sim_bridge.markers import GOAL_ID
-    from sim_bridge.simulator import Simulator
-    from sim_bridge.tracking import check_mode
 
     qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
@@ -123,12 +103,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             super().__init__("sim_bridge")
 
             v = declare_parameters(self, PARAMS)  # typed by their defaults (rclpy checks)
-            cfg = BridgeConfig(**{k: v[k] for k in BridgeConfig.__dataclass_fields__ if k in v})
-            tracking = str(v["tracking"])
-            check_mode(tracking, field="tracking")  # before the (slow) simulator is built
-            robot_cfg = load_robot_config(str(v["robot"]), arm_prefix=str(v["arm_prefix"]) or None)
-            sim = Simulator(object=str(v["object"]), robot=robot_cfg, tracking=tracking)
-            self.core = BridgeCore(sim, cfg, wall=time.monotonic())
+            self.core = build_core(v, wall=time.monotonic())
             self.rejections = RejectionLog()
 
             self.pub = {topic: self.create_publisher(kind, topic, qos) for kind, topic in (
@@ -143,7 +118,7 @@ def _run_node(args: argparse.Namespace, ros_argv: list[str]) -> int:
             self.lock = threading.Lock()  #: the core: real-time thread vs callbacks
             self.running = True
             self.publish(self.core.current())
-            if cfg.sync:
+            if self.core.cfg.sync:
                 self.create_timer(0.5, self.on_idle, clock=self.steady)
             else:
                 # The 500 Hz loop runs in its own thread, paced by the monotonic clock: a 2 ms rclpy

@@ -1,4 +1,5 @@
-"""The controller node's parameters as one config (cvmpc_ros.control.assembly), without a graph."""
+"""The controller node's parameters as one config (cvmpc_ros.control.assembly), what they build
+and the node's --help and start-up line, without a graph."""
 
 from __future__ import annotations
 
@@ -6,8 +7,9 @@ import dataclasses
 
 import pytest
 
-from cvmpc_ros.control.assembly import ControllerNodeConfig, assemble, parameter_rows, parameters_help
+from cvmpc_ros.control.assembly import ControllerNodeConfig, assemble, describe, parameter_rows, parameters_help
 from cvmpc_ros.errors import ConfigError
+from cvmpc_ros.nodes.controller_help import help_text
 
 
 def test_every_field_is_a_declared_documented_parameter() -> None:
@@ -20,6 +22,10 @@ def test_every_field_is_a_declared_documented_parameter() -> None:
         assert f"  {name} " in text, name
         assert type(default) in (str, bool, int, float), name  # a ROS parameter type
     assert "(default 'mpc-friction')" in text and "(default false)" in text
+    full = help_text()  # the node's --help: its interfaces, the parameter lines filled in
+    assert text in full and "{parameters}" not in full
+    for word in ("/joint_states", "joint_command", "/diagnostics", "~/enable", "halted-limit"):
+        assert word in full, word
 
 
 @pytest.mark.parametrize(("field", "value"), [
@@ -35,14 +41,23 @@ def test_bad_values_name_their_parameter(field: str, value: object) -> None:
 
 
 def test_assemble_wires_bounds_into_loop_and_braking_tail() -> None:
-    built = assemble(ControllerNodeConfig(controller="mpc-goal", start_enabled=False, halt_disables=True,
-                                          limit_fraction=0.5))
+    """What the parameters build, and the start-up line that says so."""
+    cfg = ControllerNodeConfig(controller="mpc-goal", start_enabled=False, halt_disables=True, limit_fraction=0.5)
+    built = assemble(cfg)
     assert built.bounds is not None and built.loop.bounds is built.bounds
     assert built.loop.planner.tail.bounds_excess is not None  # the tail keeps the same bounds
     assert built.loop.cfg.start_enabled is False and built.loop.cfg.halt_disables is True
     assert not built.loop.enabled and not built.model_ignored
-    off = assemble(ControllerNodeConfig(controller="mpc-goal", motion_bounds=False, model="some/dir"))
+    off_cfg = ControllerNodeConfig(controller="mpc-goal", motion_bounds=False, model="some/dir")
+    off = assemble(off_cfg)
     assert off.bounds is None and off.loop.planner.tail.bounds_excess is None and off.model_ignored
+    commit = built.controller.spec.rolling.commit_periods
+    assert describe(cfg, built) == (
+        f"controller 'mpc-goal' believing 'cube', 50 Hz, stamps 'robot', commit {commit} periods, torch cpu x1; "
+        f"disabled until ~/enable true, limits x0.5, halt disables, motion bounds on (table z 0 m + 0.02 m)")
+    assert describe(dataclasses.replace(off_cfg, sync=True, mu=0.4, stamp="zero"), off) == (
+        f"controller 'mpc-goal' believing 'cube' mu 0.4, sync (a message per joint state), stamps 'zero', "
+        f"commit {commit} periods, torch cpu x1; enabled, limits x1, halt waits for a new goal, motion bounds off")
     with pytest.raises(ConfigError, match="does not match"):
         assemble(ControllerNodeConfig(controller="mpc-goal", rate=40.0))
 

@@ -137,6 +137,33 @@ def test_loop_rejects_goals_brakes_on_stale_states_and_resumes(loop: Any) -> Non
     np.testing.assert_allclose(tk.trajectory.positions[0], q0)
 
 
+def test_loop_tells_the_node_what_to_log_when_to_answer_and_for_which_time(loop: Any) -> None:
+    """What the node asks the loop: the log line of a status (a halt warns; a rejection is logged
+    where it happens), the robot time a tick computes for (real time: one period ahead), whether a
+    lockstep state waits for its answer; and the note on a node clock far from the states' stamps."""
+    from cvmpc_ros.control import loop as lp
+
+    rt = lp.ControlLoop(loop.ctl, loop.ctl.planner(), lp.LoopConfig())
+    sync = lp.ControlLoop(loop.ctl, loop.ctl.planner(), lp.LoopConfig(sync=True))
+    q0 = loop.ctl.panda.config.home_q("center")
+    assert rt.tick_time(5.0) == 0.0 and sync.tick_time(5.0) == 0.0 and not sync.state_waiting  # no state yet
+    assert rt.status_log() == ("info", "status idle: waiting for /joint_states")
+    for lo in (rt, sync):
+        lo.on_joint_state(q0, np.zeros(7), 10.0, 5.0)
+    assert rt.tick_time(5.01) == pytest.approx(10.01 + loop.ctl.dt) and not rt.state_waiting
+    assert sync.tick_time(5.01) == 10.0 and sync.state_waiting
+    sync.published(5.02)  # the answer is out: the simulation steps, no state waits
+    assert not sync.state_waiting
+    rt.reject("goal dropped: not finite")
+    assert rt.status_log() == ("", "status rejected-goal: goal dropped: not finite")
+    rt.check(5.5)  # no state for 0.5 s: stale
+    severity, text = rt.status_log()
+    assert severity == "warning" and text.startswith("status halted-stale-state: no new joint state for 500 ms")
+    assert lp.clock_offset_note(100.0, 100.9) == "" and lp.clock_offset_note(100.0, 99.0) == ""
+    assert lp.clock_offset_note(100.0, 98.5).startswith("joint states are stamped -1.5 s from this node's clock")
+    assert "use_sim_time:=true" in lp.clock_offset_note(100.0, 1.7e9)
+
+
 # ---------------------------------------------------------------- over DDS
 class Graph:
     """The bridge and controller subprocesses and a client node in their private domain."""

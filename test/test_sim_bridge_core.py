@@ -1,7 +1,8 @@
 """The sim_bridge node's ROS-free logic (:mod:`sim_bridge.bridge`) on a fake wall clock with the real
 MuJoCo simulator: real-time ticks (how many physics steps, ground truth once per period, /clock every
 k-th tick, markers at their rate, the sim clock slowing down when far behind), lockstep periods, the
-reset clock grid and messages from before a reset, the pacing loop and the rejection log."""
+reset clock grid and messages from before a reset, the pacing loop and the rejection log; the node's
+parameter table and what it builds (:mod:`sim_bridge.assembly`)."""
 
 from __future__ import annotations
 
@@ -179,7 +180,7 @@ def test_node_parameters_cover_the_config_with_its_defaults() -> None:
 
     from cvmpc_ros.paths import config_dir
     from cvmpc_ros.yamlio import load_yaml
-    from sim_bridge.node import PARAMS
+    from sim_bridge.assembly import PARAMS
 
     rows = {r[0]: r for r in PARAMS}
     assert len(rows) == len(PARAMS), "a parameter declared twice"
@@ -188,3 +189,26 @@ def test_node_parameters_cover_the_config_with_its_defaults() -> None:
             assert f.name in rows and rows[f.name][1] == f.default, f.name
     yaml = load_yaml(config_dir() / "sim_bridge.yaml")["sim_bridge"]["ros__parameters"]
     assert set(yaml) == set(rows)
+
+
+def test_build_core_from_the_parameter_values(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The node's parameter values (the table's defaults, changed ones) build the core: its config
+    fields, the robot profile with the prefix, the tracking mode and object; a bad tracking mode is a
+    ConfigError naming the parameter, raised before the simulator is built."""
+    from sim_bridge import assembly
+    from sim_bridge.assembly import PARAMS, build_core
+
+    values = {r[0]: r[1] for r in PARAMS}
+    core = build_core({**values, "arm_prefix": "left_fr3_", "robot": "fr3", "sync": True, "clock_rate": 50.0,
+                       "tracking": "franka_pid", "start": "left"}, wall=50.0)
+    assert core.cfg == BridgeConfig(start="left", sync=True, clock_rate=50.0)
+    assert core.names == [f"left_fr3_joint{i}" for i in range(1, 8)]
+    assert core.sim.tracking == "franka_pid" and core.sim.object.name == "cube"
+
+    def no_simulator(*_a: Any, **_k: Any) -> None:
+        raise AssertionError("the simulator was built")
+
+    monkeypatch.setattr(assembly, "Simulator", no_simulator)
+    with pytest.raises(ConfigError) as e:
+        build_core({**values, "tracking": "pd"}, wall=50.0)
+    assert e.value.field == "tracking"

@@ -3,8 +3,9 @@
 :class:`ControllerNodeConfig` holds every parameter of the ``controller`` node (names, defaults,
 units, ranges); :data:`PARAMETERS` is the table the node declares them from and its ``--help``
 lists; :func:`assemble` builds the robot model, the motion bounds, the named controller, its
-rolling planner and the :class:`~cvmpc_ros.control.loop.ControlLoop` from them. The node
-(:mod:`cvmpc_ros.nodes.controller_node`) only declares, wires and converts.
+rolling planner and the :class:`~cvmpc_ros.control.loop.ControlLoop` from them, :func:`describe`
+says in one line what runs. The node (:mod:`cvmpc_ros.nodes.controller_node`) only declares,
+wires and converts.
 """
 
 from __future__ import annotations
@@ -185,3 +186,15 @@ def assemble(cfg: ControllerNodeConfig) -> Assembly:
         stale_timeout=cfg.stale_timeout, receive_timeout=cfg.receive_timeout, sync=cfg.sync,
         world_frame=cfg.world_frame, start_enabled=cfg.start_enabled, halt_disables=cfg.halt_disables), bounds)
     return Assembly(controller=ctl, loop=loop, bounds=bounds, model_ignored=bool(cfg.model) and not has_values)
+
+
+def describe(cfg: ControllerNodeConfig, built: Assembly) -> str:
+    """One line on what runs, for the node's start-up log: controller, belief, mode and rate,
+    stamps, committed periods, torch, enable and halt policies, limits and motion bounds."""
+    return (
+        f"controller '{cfg.controller}' believing '{cfg.object}'{f' mu {cfg.mu:g}' if cfg.mu > 0 else ''}, "
+        f"{'sync (a message per joint state)' if cfg.sync else f'{cfg.rate:g} Hz'}, stamps '{cfg.stamp}', "
+        f"commit {built.controller.spec.rolling.commit_periods} periods, torch {cfg.device} x{cfg.torch_threads}; "
+        f"{'enabled' if cfg.start_enabled else 'disabled until ~/enable true'}, limits x{cfg.limit_fraction:g}, "
+        f"halt {'disables' if cfg.halt_disables else 'waits for a new goal'}, motion bounds "
+        f"{f'on (table z {cfg.table_height:g} m + {cfg.table_clearance:g} m)' if built.bounds else 'off'}")

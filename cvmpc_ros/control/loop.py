@@ -165,6 +165,16 @@ class ControlLoop:
     def halted(self) -> bool:
         return self.motion in (HALTED_STALE, HALTED_LIMIT)
 
+    def status_log(self) -> tuple[str, str]:
+        """(severity, text) of the node's log line for the status now: 'warning' for a halt, 'info'
+        for idle, moving and reached, '' for rejected-goal (its rejection is logged, throttled,
+        where it happens); the text names the reason (rejected-goal: the last rejection)."""
+        st = self.status
+        text = f"status {st}: {self.reason if st != REJECTED_GOAL else self.last_rejection}"
+        if st in (HALTED_STALE, HALTED_LIMIT):
+            return "warning", text
+        return ("" if st == REJECTED_GOAL else "info"), text
+
     # ------------------------------------------------------------ inputs
     def on_joint_state(self, q: np.ndarray, dq: np.ndarray, stamp: float, t_recv: float) -> None:
         """A valid joint state (configured order). A repeated stamp is no news (not fresher); a stamp
@@ -238,6 +248,14 @@ class ControlLoop:
             return self.latest.stamp
         return self.latest.stamp + max(0.0, t_steady - self.latest.t_recv)
 
+    def tick_time(self, t_steady: float) -> float:
+        """[s] the robot time a tick at steady time ``t_steady`` computes its message for: now
+        (sync), one control period ahead (real time: the node sends the message at its next tick,
+        during the period it is for); 0 before the first joint state."""
+        if self.latest is None:
+            return 0.0
+        return self.robot_time(t_steady) + (0.0 if self.cfg.sync else self.ctl.dt)
+
     def stale_reason(self, t_steady: float) -> str:
         """'' when the newest joint state is usable at steady time ``t_steady``, else why not."""
         c = self.cfg
@@ -280,6 +298,12 @@ class ControlLoop:
         """Sync mode: whether a state must be answered (a goal to drive to, or a trajectory still moving)."""
         moving = self.started and not self.planner.at_rest
         return moving or (self.enabled and (self.goal is not None or self.new_goal is not None))
+
+    @property
+    def state_waiting(self) -> bool:
+        """Sync mode: a joint state waits for its answer (one came, and no command went out since:
+        the simulation waits for the controller)."""
+        return self.cfg.sync and self.latest is not None and self.awaiting_since is None
 
     # ------------------------------------------------------------ one control period
     def tick(self, t: float, t_steady: float) -> Tick | None:
@@ -473,3 +497,15 @@ class ControlLoop:
         why = self.last_rejection if status == REJECTED_GOAL else self.reason
         message = f"{status}: {why}" if why else status
         return level, message, values
+
+
+def clock_offset_note(stamp: float, node_time: float) -> str:
+    """The node's note when the joint states' clock and its own disagree by over a second, '' if
+    not: the joint state's ``stamp`` and the node clock's ``node_time`` [s]. Nothing to set: the
+    commands are stamped on the joint states' clock, whatever ``use_sim_time`` says."""
+    off = node_time - stamp
+    if abs(off) > 1.0:
+        return (f"joint states are stamped {off:+.1f} s from this node's clock: commands are stamped "
+                f"on the joint states' clock, nothing to set (use_sim_time:=true would align this "
+                f"node's log times with the robot's)")
+    return ""

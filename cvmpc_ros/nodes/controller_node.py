@@ -15,8 +15,10 @@ at ``rate`` Hz; sync (lockstep with ``sim_bridge sync:=true``), one message per 
 stamp, and none while there is nothing to do (the simulation then waits).
 
 The logic — goals, enable, staleness, halts, the messages — is the ROS-free
-:class:`~cvmpc_ros.control.loop.ControlLoop`; this module declares parameters, wires topics, timers
-and QoS, and converts messages (:mod:`cvmpc_ros.nodes.conversions`).
+:class:`~cvmpc_ros.control.loop.ControlLoop`, what the parameters build and the start-up line
+:mod:`cvmpc_ros.control.assembly`'s, the ``--help`` text :mod:`cvmpc_ros.nodes.controller_help`'s;
+this module declares parameters, wires topics, timers and QoS, and converts messages
+(:mod:`cvmpc_ros.nodes.conversions`).
 """
 
 from __future__ import annotations
@@ -37,11 +39,12 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory
 
-from cvmpc_ros.control.assembly import ControllerNodeConfig, assemble, parameter_rows, parameters_help
-from cvmpc_ros.control.loop import HALTED_LIMIT, HALTED_STALE, REJECTED_GOAL, Tick
+from cvmpc_ros.control.assembly import ControllerNodeConfig, assemble, describe, parameter_rows
+from cvmpc_ros.control.loop import Tick, clock_offset_note
 from cvmpc_ros.control.rolling import start_on_arrival
 from cvmpc_ros.errors import CvmpcError
 from cvmpc_ros.nodes import conversions as cv
+from cvmpc_ros.nodes.controller_help import help_text
 from cvmpc_ros.nodes.parameters import declare_parameters
 from cvmpc_ros.nodes.runtime import spin_node
 
@@ -50,48 +53,12 @@ RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 NEWEST = QoSProfile(depth=1, reliability=qos_profile_sensor_data.reliability,
                     durability=qos_profile_sensor_data.durability, history=qos_profile_sensor_data.history)
 
-HELP = """\
-A named waiter controller as a ROS 2 node (node name 'controller').
-
-Subscribes:
-  /joint_states      sensor_msgs/JointState     measured q, dq of the profile's 7 joints (best effort, depth 1;
-                                                sync mode: RELIABLE, every state). Its stamps are the
-                                                robot's clock, which times everything this node does
-  /goal_pose         geometry_msgs/PoseStamped  tray goal position, frame 'world' (world_frame);
-                                                the orientation is not used (the tray is kept level)
-Publishes:
-  joint_command      trajectory_msgs/JointTrajectory  every period: a rolling trajectory for all 7
-                                                joints (points on the 20 ms grid with positions,
-                                                velocities, accelerations, the last at rest), as a
-                                                stock joint_trajectory_controller takes it; remap to
-                                                the arm controller's topic on hardware
-  /tray/pose         geometry_msgs/PoseStamped   commanded tray pose (newest knot), frame 'world'
-  /tray/twist        geometry_msgs/TwistStamped  commanded tray velocity [v; w], frame 'world'
-  /tray/accel        geometry_msgs/AccelStamped  commanded tray acceleration [a; alpha], frame 'world'
-  /diagnostics       diagnostic_msgs/DiagnosticArray  ~1 Hz and on change: status (idle | moving |
-                                                reached | halted-stale-state | halted-limit |
-                                                rejected-goal), reason, last_rejection, loop rate,
-                                                step time median / p95 [ms], tracking error
-Services:
-  ~/enable           std_srvs/SetBool   false: brake to rest and stay idle; true: wait for a goal
-Parameters (--ros-args -p NAME:=VALUE, or --params-file config/controller.yaml; the real arm's
-hardware-safe values in config/controller_real.yaml):
-{parameters}
-Statuses: halted-stale-state (stale or invalid joint states) and halted-limit (a joint position
-limit, the motion bounds, or no usable MPC step) brake after the committed knots and wait for a
-new goal (with halt_disables, for ~/enable true first).
-"""
-
-
-def _help() -> str:
-    return HELP.replace("{parameters}", parameters_help())
-
 
 def _parse_args(argv: Sequence[str]) -> argparse.Namespace:
     from rclpy.utilities import remove_ros_args
 
     parser = argparse.ArgumentParser(
-        prog="controller", description=_help(), formatter_class=argparse.RawDescriptionHelpFormatter
+        prog="controller", description=help_text(), formatter_class=argparse.RawDescriptionHelpFormatter
     )
     return parser.parse_args(remove_ros_args(["controller", *argv])[1:])
 
@@ -135,13 +102,7 @@ class ControllerNode(Node):  # type: ignore[misc]
         self._last_status = ""
         self._clock_checked = False
         self._pending: Tick | None = None  #: real time: the next period's message, sent at the next tick
-        self.get_logger().info(
-            f"controller '{cfg.controller}' believing '{cfg.object}'{f' mu {cfg.mu:g}' if cfg.mu > 0 else ''}, "
-            f"{'sync (a message per joint state)' if sync else f'{cfg.rate:g} Hz'}, stamps '{self.stamp_mode}', "
-            f"commit {self.ctl.spec.rolling.commit_periods} periods, torch {cfg.device} x{cfg.torch_threads}; "
-            f"{'enabled' if cfg.start_enabled else 'disabled until ~/enable true'}, limits x{cfg.limit_fraction:g}, "
-            f"halt {'disables' if cfg.halt_disables else 'waits for a new goal'}, motion bounds "
-            f"{f'on (table z {cfg.table_height:g} m + {cfg.table_clearance:g} m)' if built.bounds else 'off'}")
+        self.get_logger().info(describe(cfg, built))
 
     def t_steady(self) -> float:
         return float(self.steady.now().nanoseconds) * 1e-9
@@ -165,8 +126,7 @@ class ControllerNode(Node):  # type: ignore[misc]
                 self.publish(due, ts)
             self.take_joint_state()
         try:
-            ahead = 0.0 if self.loop.cfg.sync else self.ctl.dt
-            tk = self.loop.tick(self.loop.robot_time(ts) + ahead if self.loop.latest else 0.0, ts)
+            tk = self.loop.tick(self.loop.tick_time(ts), ts)
             if tk is not None and self._reader is None:
                 self.publish(tk, ts)
             elif tk is not None:
@@ -190,14 +150,13 @@ class ControllerNode(Node):  # type: ignore[misc]
 
     def status_changed(self) -> bool:
         """Log and publish the diagnostics when the status changed; whether it did."""
-        st = self.loop.status
-        if st == self._last_status:
+        if self.loop.status == self._last_status:
             return False
-        self._last_status = st
-        text = f"status {st}: {self.loop.reason if st != REJECTED_GOAL else self.loop.last_rejection}"
-        if st in (HALTED_STALE, HALTED_LIMIT):
+        self._last_status = self.loop.status
+        severity, text = self.loop.status_log()
+        if severity == "warning":
             self.get_logger().warning(text)
-        elif st != REJECTED_GOAL:  # rejections are logged (throttled) where they happen
+        elif severity:  # '': a rejection, logged (throttled) where it happens
             self.get_logger().info(text)
         self.publish_diagnostics()
         return True
@@ -216,12 +175,9 @@ class ControllerNode(Node):  # type: ignore[misc]
         self.loop.on_joint_state(q, dq, stamp, ts)
         if not self._clock_checked:
             self._clock_checked = True
-            off = float(self.get_clock().now().nanoseconds) * 1e-9 - stamp
-            if abs(off) > 1.0:
-                self.get_logger().info(
-                    f"joint states are stamped {off:+.1f} s from this node's clock: commands are stamped "
-                    f"on the joint states' clock, nothing to set (use_sim_time:=true would align this "
-                    f"node's log times with the robot's)")
+            note = clock_offset_note(stamp, float(self.get_clock().now().nanoseconds) * 1e-9)
+            if note:
+                self.get_logger().info(note)
         if self.loop.cfg.sync:
             if new and self.loop.active():
                 self.control()  # answer each new stamp once
@@ -242,15 +198,14 @@ class ControllerNode(Node):  # type: ignore[misc]
                 self.publish_diagnostics()  # every rejection is reported at once
             return
         self.get_logger().info(f"goal {np.round(pos, 3).tolist()} m accepted")
-        if self.loop.cfg.sync and self.loop.latest is not None and self.loop.awaiting_since is None:
+        if self.loop.state_waiting:
             self.control()  # answer the waiting state now (the bridge is waiting for us)
 
     def on_enable(self, request: Any, response: Any) -> Any:
         response.message = self.loop.set_enabled(bool(request.data))
         response.success = True
         self.get_logger().info(response.message)
-        if self.loop.cfg.sync and not request.data and self.loop.latest is not None \
-                and self.loop.awaiting_since is None:
+        if not request.data and self.loop.state_waiting:
             self.control()
         self.status_changed()
         return response
