@@ -8,11 +8,11 @@
 #   30 from 'center' by a hasty demonstrator (config/controllers/_demonstrator-hasty.yaml: the goal
 #      approach twice as hard), for faster motion and more slips than the shipped one shows (seed 2).
 # The demonstrator's nominal mu is drawn per episode in [0.3, 1.0] (--mu-max 1.0): often
-# over-confident, so the data holds slips as well as successful transports (16 of 130, most of them
-# on the long moves from 'left'; the shipped demonstrator's gentle approach rarely slips otherwise).
+# over-confident, so the data holds slips as well as successful transports (Panda: 31 of 130 — 3 of
+# the 50 centre moves, 21 of the 50 long moves from 'left', 7 of the 30 hasty ones; FR3: 33).
 # Writes config/models/cvmpc_cube (value ensemble, controllers 'cvmpc' / 'cvmpc-pwp') and
 # config/models/learned_cost_cube (one-step cost ensemble, 'mpc-learned-cost').
-# About 11 min collection + 2 x 3 min training on a 2-core CPU.
+# About 2 min collection + 2 x 1 min training on a 2-core CPU (4 min in all).
 # ROBOT=fr3 scripts/make-default-model.sh [WORK]: the same recipe on the FR3 profile, into
 # config/models/cvmpc_cube_fr3 and learned_cost_cube_fr3 (`--model` for the cvmpc controllers).
 set -euo pipefail
