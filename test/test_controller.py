@@ -56,8 +56,8 @@ COMMON_TERMS = {
     "tray_velocity": {"limit_weight": 1000.0},
 }
 OWN_TERMS = {
-    "cvmpc": {"value_ensemble": {"weight": 10.0}},
-    "cvmpc-pwp": {"value_ensemble": {"weight": 10.0}},
+    "cvmpc": {"value_ensemble": {"weight": 10.0}, "orientation": {"limit_weight": 100.0}},
+    "cvmpc-pwp": {"value_ensemble": {"weight": 10.0}, "orientation": {"limit_weight": 100.0}},
     "mpc-biased": {"friction_cone": {"weight": 2000.0}},
     "mpc-friction": {"friction_cone": {"weight": 2000.0}},
     "mpc-goal": {},
@@ -139,8 +139,12 @@ def test_every_shipped_controller_builds_its_cost_terms(panda) -> None:  # type:
         assert len(built) == len(ctrl.rollout.costs), n  # one term of each name
         assert built == {**COMMON_TERMS, **OWN_TERMS[n]}, n
         assert ctrl.spec.description, n
-        # how every one samples: joint-space noise (shaped_noise off), two iterations per period
-        assert (ctrl.spec.mppi.shaped_noise, ctrl.spec.mppi.iterations) == (False, 2), n
+        # how every one samples: joint-space noise (shaped_noise off), two iterations per period, four
+        # guide particles; and the approach's yaw price (the demonstrators 0.2 m, the rest 0.5 m)
+        mp = ctrl.spec.mppi
+        assert (mp.shaped_noise, mp.iterations, mp.guide_particles) == (False, 2, 4), n
+        assert ctrl.spec.goal.approach_radius == (0.2 if n in ("mpc-friction", "mpc-biased") else 0.5), n
+    assert load_controller_spec("cvmpc").orientation.tilt_limit == 14.0  # type: ignore[union-attr]
     assert load_controller_spec("mpc-biased").nominal.mu == 0.6
     assert load_controller_spec("mpc-friction").nominal.mu is None
     assert load_controller_spec("cvmpc-pwp").value_ensemble.pessimism == "pwp"  # type: ignore[union-attr]

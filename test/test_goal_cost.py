@@ -64,3 +64,29 @@ def test_approach_error_is_priced_quadratic_when_small_and_linear_when_large() -
     c = float(cost(_traj(v, w, p, goal))[0, 0])
     e2 = (CFG.approach_radius * 0.02) ** 2
     assert abs(c - 2 * delta**2 * (math.sqrt(1 + e2 / delta**2) - 1)) < 1e-15
+
+
+def test_orientation_tilt_limit_prices_only_the_tilt_beyond_it() -> None:
+    """OrientationCost's limit: limit_weight * (tilt - tilt_limit)^2 [deg^2] beyond the limit and 0
+    up to it (closed form for trays tilted 0..25 deg about x), added to the weight's (1 - cos tilt);
+    its gradient is finite at a level tray (the acos is taken of min(cos tilt, cos limit)); a term
+    without limit_weight is the plain level cost."""
+    from cvmpc_ros.control.costs.tray_motion import OrientationCost, OrientationCostConfig
+
+    tilts = torch.tensor([0.0, 5.0, 14.0, 16.0, 20.0, 25.0], dtype=torch.float64, requires_grad=True)
+    th = torch.deg2rad(tilts)
+    c, s = torch.cos(th), torch.sin(th)
+    one, zero = torch.ones_like(c), torch.zeros_like(c)
+    R = torch.stack([torch.stack([one, zero, zero], -1), torch.stack([zero, c, -s], -1),
+                     torch.stack([zero, s, c], -1)], -2).unsqueeze(0)  # (1, 6, 3, 3) about x
+    v = torch.zeros(1, 6, 3, dtype=torch.float64)
+    traj = _traj(v, v, v, torch.zeros(3, dtype=torch.float64))
+    traj = RolloutTrajectory(q=traj.q, dq=traj.dq, ddq=traj.ddq, dt=traj.dt, t=traj.t, goal=traj.goal,
+                             tray=TrayState(p=v, R=R, v=v, w=v, a=v, alpha=v), jacobian=None)
+    got = OrientationCost(OrientationCostConfig(weight=2.0, limit_weight=3.0, tilt_limit=14.0))(traj)[0]
+    want = 2.0 * (1.0 - c) + 3.0 * torch.clamp(tilts - 14.0, min=0.0) ** 2
+    assert torch.allclose(got, want, atol=1e-9)
+    got.sum().backward()
+    assert tilts.grad is not None and bool(torch.isfinite(tilts.grad).all())
+    plain = OrientationCost(OrientationCostConfig(weight=2.0))(traj)[0]
+    assert torch.allclose(plain, 2.0 * (1.0 - c))

@@ -15,3 +15,8 @@ value_ensemble:
                             #   at stride 1 takes 29 ms on 2 CPU cores, over the 20 ms budget (docs/agile-motion.md)
   chunk: 0                  # auto tiles of members x states sized for the L2 cache
   threads: 2                # the ensemble pass on two single-threaded workers (the node runs torch on one)
+# told one bound about its object: the tilt it tolerates at rest (the cube's static friction angle is
+# atan 0.3 = 16.7 deg; 14 keeps a margin). Without it the value ensemble let the tray tilt to 23 deg on
+# the left start's long moves (10 of 60 slipped); with it 12/12 left-start and 20/20 centre goals of
+# the harness succeed, at most 12 deg (docs/agile-motion.md, session 7). Another object: its own limit.
+orientation: {limit_weight: 100.0, tilt_limit: 14.0}

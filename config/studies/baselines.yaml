@@ -7,7 +7,7 @@ description: >-
   level-tray cost). Each baseline is compared with `cvmpc` on the same goals. The demonstrations are
   those of the shipped models (scripts/make-default-model.sh): 50 from the centre, 50 from the left
   start, 30 from the centre by the hasty demonstrator, the nominal mu drawn per episode in [0.3,
-  1.0] (16 of the 130 slip) -- not the paper's 50 from the centre, which here carry no slip (0 of 50
+  1.0] (31 of the 130 slip) -- not the paper's 50 from the centre, which here carry no slip (0 of 50
   in this runner's smoke run; 0 of 16 by the hasty demonstrator), leaving a value ensemble nothing
   to be pessimistic about (README, 'Demonstrations with slips').
 paired: controller

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -37,14 +39,31 @@ class TrayVelocityCost:
 @dataclass(frozen=True)
 class OrientationCostConfig:
     weight: float = ranged(0.0, ge=0.0)  #: [-] on (1 - cos tilt), tilt = angle(tray normal, world z)
+    #: [1/deg^2] on the squared tilt beyond ``tilt_limit``: a bound the controller is told (for an
+    #: object on a level-at-rest tray, its static friction angle atan(mu) with a margin)
+    limit_weight: float = ranged(0.0, ge=0.0)
+    tilt_limit: float = ranged(15.0, gt=0.0, le=90.0)  #: [deg]
 
 
 class OrientationCost:
+    """weight * (1 - cos tilt) + limit_weight * relu(tilt - tilt_limit)^2 (tilt in degrees)."""
+
     name: ClassVar[str] = "orientation"
     needs_jacobian: ClassVar[bool] = False
 
     def __init__(self, cfg: OrientationCostConfig):
         self.cfg = cfg
+        self._cos_limit = math.cos(math.radians(cfg.tilt_limit))
+        # decided here: the limit part only where it has a weight (acos is the costly part)
+        self._limit: Callable[[torch.Tensor], torch.Tensor] = (
+            self._over_limit if cfg.limit_weight > 0.0 else torch.zeros_like)
 
     def __call__(self, traj: RolloutTrajectory) -> torch.Tensor:
-        return self.cfg.weight * (1.0 - traj.tray.R[..., 2, 2])
+        c = traj.tray.R[..., 2, 2]  # cos tilt
+        return self.cfg.weight * (1.0 - c) + self._limit(c)
+
+    def _over_limit(self, c: torch.Tensor) -> torch.Tensor:
+        """limit_weight * relu(tilt - tilt_limit)^2 [deg^2] from cos tilt ``c``: acos of min(c, cos
+        limit), so the angle is only computed (and differentiated) beyond the limit."""
+        tilt = torch.rad2deg(torch.acos(torch.clamp(torch.clamp(c, max=self._cos_limit), min=-1.0)))
+        return self.cfg.limit_weight * (tilt - self.cfg.tilt_limit).square()
