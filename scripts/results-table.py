@@ -142,12 +142,12 @@ def pessimism() -> None:
 
 def realtime() -> None:
     runs = [("`mpc-friction`", "bench_realtime.json"), ("`mpc-friction`, relay", "bench_realtime_relay.json"),
-            ("`cvmpc`", "bench_realtime_cvmpc.json"), ("`cvmpc`, relay", "bench_realtime_cvmpc_relay.json"),
-            ("`cvmpc`, goal seed 1", "bench_realtime_cvmpc_seed1.json")]
+            ("`cvmpc`", "bench_realtime_cvmpc.json"), ("`cvmpc`, relay", "bench_realtime_cvmpc_relay.json")]
     print("| run (10 goals; seed 0 unless said) | reached: real time / lockstep | goals with slip within 2 mm of "
-          "lockstep | first goal the cube slid > 2 cm: real time / lockstep | p95 period | > 22 ms | max period "
+          "lockstep | largest goal slip: real time / lockstep | first goal the cube slid > 2 cm: real time / lockstep "
+          "| p95 period | > 22 ms | max period "
           "| rejected | MPC step median / p95 |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for name, file in runs:
         r = load(root / file)
         if r is None:
@@ -156,8 +156,9 @@ def realtime() -> None:
         within = sum(abs(a - b) <= 2.0 for a, b in pairs)
         lost = [next((str(i + 1) for i, p in enumerate(pairs) if p[j] > 20.0), "none") for j in (0, 1)]
         per = r["periods"]
+        worst = [max(p[j] for p in pairs) for j in (0, 1)]
         print(f"| {name} | {r['reached_realtime']} / {r['reached_lockstep']} | {within} / {len(pairs)} "
-              f"| {lost[0]} / {lost[1]} | {per['p95_ms']:.2f} ms | {100 * per['share_over_limit']:.1f} % "
+              f"| {worst[0]:.1f} / {worst[1]:.1f} mm | {lost[0]} / {lost[1]} | {per['p95_ms']:.2f} ms | {100 * per['share_over_limit']:.1f} % "
               f"| {per['max_ms']:.0f} ms | {r['bridge'].get('rejected', '?')} "
               f"| {r['controller_step_ms_median']:.1f} / {r['controller_step_ms_p95']:.1f} ms |")
 

@@ -9,9 +9,10 @@ dimension standard deviation ``(nu,)`` shared by all steps (STORM's ``diag_AxA``
 
 One iteration (``MPPIConfig.iterations`` per :meth:`MPPI.optimize`):
 
-1. particles = ``[mean + std ⊙ noise  (N - n_null - n_keep - n_mean),``
-   ``zero sequences (n_null), previous best sequences (n_keep), the mean itself (n_mean)]``,
-   clamped to the rollout's action bounds;
+1. particles = ``[mean + std ⊙ noise  (N - n_null - n_guide - n_keep - n_mean),``
+   ``zero sequences (n_null), the rollout's guides (n_guide), previous best sequences (n_keep),``
+   ``the mean itself (n_mean)]``, clamped to the rollout's action bounds (the guides, with
+   ``guide_particles``, come from :class:`GuidedRollout` once per :meth:`MPPI.optimize`);
 2. total cost ``J_n = Σ_h γ^h c_{n,h}`` from the rollout's per-step costs ``c`` (N, H);
 3. weights ``w_n = softmax(-(J_n - min J) / β)``;
 4. ``mean ← (1 - s_μ)·mean + s_μ·Σ_n w_n a_n``; if ``s_Σ > 0`` also
@@ -352,7 +353,7 @@ class MPPI:
             self._basis_of = rollout.noise_basis
             self._sample = self._sample_shaped
             self._coords = self._shaped_coords
-        self._guides_of: Callable[[Any], torch.Tensor | None] = _no_basis
+        self._guides_of: Callable[[Any], torch.Tensor | None] = _no_basis  # (returns None: no guides)
         if self.n_guide > 0:
             if not isinstance(rollout, GuidedRollout):
                 raise ConfigError(f"guide_particles needs a rollout with guide_actions(state, n); "
