@@ -158,7 +158,8 @@ def realtime() -> None:
         per = r["periods"]
         worst = [max(p[j] for p in pairs) for j in (0, 1)]
         print(f"| {name} | {r['reached_realtime']} / {r['reached_lockstep']} | {within} / {len(pairs)} "
-              f"| {worst[0]:.1f} / {worst[1]:.1f} mm | {lost[0]} / {lost[1]} | {per['p95_ms']:.2f} ms | {100 * per['share_over_limit']:.1f} % "
+              f"| {worst[0]:.1f} / {worst[1]:.1f} mm | {lost[0]} / {lost[1]} | {per['p95_ms']:.2f} ms "
+              f"| {100 * per['share_over_limit']:.1f} % "
               f"| {per['max_ms']:.0f} ms | {r['bridge'].get('rejected', '?')} "
               f"| {r['controller_step_ms_median']:.1f} / {r['controller_step_ms_p95']:.1f} ms |")
 
