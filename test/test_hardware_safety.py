@@ -212,6 +212,9 @@ def test_motion_leaving_the_bounds_halts_before_any_sent_knot_leaves(panda) -> N
     stop = r.run(40)
     assert not any(tk.stepped for tk in stop) and loop.planner.at_rest
     assert loop.stats.bounds_halts == 1
+    # before the halt, steps whose planned knots alone crossed went out without them (no halt yet)
+    # (measured: 4, each within the bounds like every message before the halt, asserted above)
+    assert loop.stats.bounds_trims >= 1
     final = panda.tray_state(loop.planner.knot(10**6)[0], np.zeros(7), np.zeros(7))["p"]
     assert final[1] <= 0.1 + 0.01 + 0.005  # the stop after the committed knots ends within 5 mm of the bound
 

@@ -290,3 +290,38 @@ def test_braking_tail_keeps_the_motion_bounds_near_the_box_edge() -> None:
     longer = min(m for m in bounded.ladder if m > n)
     ql, _, _, _ = hermite_stop(q0, v0, a0, longer * T, np.arange(1, 2 * longer + 1) / (2 * longer))
     assert np.max(bounds.excess(ql)) > 0.0
+
+
+def test_without_plan_keeps_the_committed_and_new_knots_and_brakes_from_the_new_one(panda) -> None:  # type: ignore[no-untyped-def]
+    """RollingPlanner.without_plan: a step's message without the optimizer's planned knots holds the
+    same committed knots and MPC knot (bit for bit), then a braking tail from that knot ending at
+    rest; the next period's step message starts from the same knots as after the full message, so
+    only a robot left without further messages moves differently."""
+
+    def planner_after(trim: bool) -> tuple[Any, Any]:
+        ctl = make_controller("mpc-friction", "cube", panda=panda)
+        pl = ctl.planner(None)
+        q0 = panda.config.home_q("center")
+        ctl.reset(q0)
+        ctl.mppi.reset(seed=0)
+        ctl.set_goal(np.array([0.5, 0.2, 0.45]))
+        pl.reset(q0, 0.0)
+        plans = [pl.plan(k, step=True) for k in range(1, 6)]
+        full = plans[-1]
+        short = pl.without_plan(full) if trim else full
+        return pl, (full, short)
+
+    pl_a, (full, short) = planner_after(True)
+    D = pl_a.cfg.commit_periods
+    n = D + 1
+    f, s_ = full.trajectory, short.trajectory
+    for x, y in ((f.positions, s_.positions), (f.velocities, s_.velocities), (f.accelerations, s_.accelerations)):
+        assert np.array_equal(x[:n], y[:n])
+    assert not np.array_equal(f.positions[n:n + 2], s_.positions[n:n + 2])  # the plan is gone: braking
+    assert not np.any(s_.velocities[-1]) and not np.any(s_.accelerations[-1])
+    assert short.new is full.new and short.new_index == full.new_index
+    pl_b, _ = planner_after(False)
+    nxt_a, nxt_b = pl_a.plan(6, step=True).trajectory, pl_b.plan(6, step=True).trajectory
+    assert np.array_equal(nxt_a.positions[:D], nxt_b.positions[:D])
+    with pytest.raises(ValueError, match="just made"):
+        pl_a.without_plan(full)  # not the last message any more

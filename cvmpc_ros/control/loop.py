@@ -96,6 +96,8 @@ class _Stats:
     clock_jumps: int = 0  #: joint-state stamps that jumped (a restarted robot): a new grid
     limit_halts: int = 0  #: entries into halted-limit
     bounds_halts: int = 0  #: of them, steps whose message would have left the motion bounds
+    #: steps sent without the optimizer's planned knots, which alone would have left the motion bounds
+    bounds_trims: int = 0
 
 
 class ControlLoop:
@@ -402,14 +404,23 @@ class ControlLoop:
 
     def _check_bounds(self, plan: Any, k: int, step: bool) -> tuple[Any, bool]:
         """The message of period k within the motion bounds: a step's message that would leave them
-        is replaced by braking after the committed knots (halted-limit, the first offending knot in
-        the reason). A braking message is sent whatever it does (stopping is all there is left);
-        where it leaves the bounds the reason says so."""
+        only by the optimizer's planned knots is sent without them (braking from the MPC's new knot;
+        ``bounds_trims``); one that would leave them otherwise is replaced by braking after the
+        committed knots (halted-limit, the first offending knot in the reason). A braking message is
+        sent whatever it does (stopping is all there is left); where it leaves the bounds the reason
+        says so."""
         assert self.bounds is not None
         traj = plan.trajectory
         why = self.bounds.check(traj.positions, traj.times, self.bounds_ref)
         if not why:
             return plan, step
+        if step and plan.new is not None and self.planner.cfg.plan_periods > 0:
+            # only the optimizer's planned knots may be out (never committed: the next message starts
+            # from the same knots): send the step without them, braking from its new knot
+            short = self.planner.without_plan(plan)
+            if not self.bounds.check(short.trajectory.positions, short.trajectory.times, self.bounds_ref):
+                self.stats.bounds_trims += 1
+                return short, step
         if step:
             self.stats.bounds_halts += 1
             self._halt(HALTED_LIMIT, f"motion bounds: {why}")
@@ -488,6 +499,7 @@ class ControlLoop:
             "stale_halts": self.stats.stale_halts,
             "limit_halts": self.stats.limit_halts,
             "bounds_halts": self.stats.bounds_halts,
+            "bounds_trims": self.stats.bounds_trims,
             "invalid_joint_states": self.stats.bad_states,
             "tracking_error_rad_max": max(self.stats.tracking_dev, default=0.0),
             "reanchors": self.stats.reanchors,

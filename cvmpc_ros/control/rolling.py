@@ -185,6 +185,27 @@ class RollingPlanner:
         return Plan(k=k, trajectory=traj, new_index=k + D if step else -1, new=new, step=res)
 
 
+    def without_plan(self, plan: Plan) -> Plan:
+        """``plan`` (a step's message, the last one made) without the optimizer's planned knots: the
+        committed knots, the MPC's new knot and a braking tail from it. The next period's message
+        starts from the same knots (the planned ones are never committed), so what the robot executes
+        changes only if no further message comes: then it brakes from the new knot."""
+        if plan.new is None or plan.k != self.last_k or self._k0 != plan.k:
+            raise ValueError("without_plan takes the step's message just made")
+        n = self.cfg.commit_periods + 1
+        q, v, a = self._q[:n], self._v[:n], self._a[:n]
+        tq, tv, ta = self.tail(q[-1], v[-1], a[-1])
+        q, v, a = (np.concatenate([x, t]) for x, t in ((q, tq), (v, tv), (a, ta)))
+        if float(np.max(np.abs(v[-1]))) < 1e-9:
+            v[-1] = 0.0
+            a[-1] = 0.0
+        self._q, self._v, self._a = q, v, a
+        self._tail_from = plan.k + n - 1
+        traj = rolling(self.time(plan.k - 1), self.period, q, v, a)
+        self.last = traj
+        return Plan(k=plan.k, trajectory=traj, new_index=plan.new_index, new=plan.new, step=plan.step)
+
+
 def start_on_arrival(traj: JointTrajectory, t_send: float) -> JointTrajectory:
     """``traj`` for a controller told to start on arrival (zero stamp): the points after robot time
     ``t_send`` [s], timed from it (only the last one, 1 ms ahead, when all are past). The robot then
