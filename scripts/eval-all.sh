@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Every result table of the README, one script after the other (about an hour on 2 cores):
+# Every result table of the README, one script after the other (about 75 minutes on 2 cores):
 # baselines, CV-MPC, held-out goals, the left start, the pessimism study, and the same under
 # franka_pid tracking.
 set -euo pipefail
