@@ -184,7 +184,6 @@ class RollingPlanner:
         self.last, self.last_k = traj, k
         return Plan(k=k, trajectory=traj, new_index=k + D if step else -1, new=new, step=res)
 
-
     def without_plan(self, plan: Plan) -> Plan:
         """``plan`` (a step's message, the last one made) without the optimizer's planned knots: the
         committed knots, the MPC's new knot and a braking tail from it. The next period's message

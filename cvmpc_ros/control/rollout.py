@@ -108,7 +108,7 @@ class PandaRollout:
         knots and zero after, c_k chosen so that the rollout's integration (linear ramps between
         knots, from the start acceleration) is exactly at rest from knot m_k + 1 on; m_k is the
         fewest knots whose braking time S_m (the ramps' effective duration) reaches T_k = 2^k T_0, T_0
-        the shortest stop at half the action bounds (at least one step). From rest with zero start
+        the shortest stop at half the action bounds (at least one step). With a zero start
         acceleration every joint keeps its share of the start velocity: a straight stop in joint
         space, which the Gaussian around a moving mean rarely draws, and near the goal the motion
         that ends the arm's drift in its self-motion."""
