@@ -8,7 +8,11 @@
 import json
 import math
 import sys
+from collections.abc import Iterable, Iterator
 from pathlib import Path
+from typing import TypeVar
+
+T = TypeVar("T")
 
 ORDER = ["mpc-friction", "cvmpc", "cvmpc-pwp", "mpc-learned-cost", "mpc-biased", "mpc-orientation", "mpc-goal"]
 root = Path(__file__).resolve().parent.parent / "results"
@@ -16,6 +20,14 @@ root = Path(__file__).resolve().parent.parent / "results"
 
 def load(path: Path) -> dict | None:  # type: ignore[type-arg]
     return json.loads(path.read_text()) if path.is_file() else None
+
+
+def present(runs: Iterable[tuple[T, Path]]) -> Iterator[tuple[T, dict]]:  # type: ignore[type-arg]
+    """(key, result) of the runs whose JSON exists (a table shows what has been run)."""
+    for key, path in runs:
+        r = load(path)
+        if r is not None:
+            yield key, r
 
 
 def ms(m: dict, k: str) -> str:  # type: ignore[type-arg]
@@ -52,10 +64,7 @@ def metrics_table(folder: Path) -> None:
     print("| controller | success % | α_max [deg] | ‖v‖_max [m/s] | ‖ω‖_max [rad/s] | time to goal [s] | failures "
           "| time median [s] | time p95 [s] | time / t_min | peak ‖v‖ median / max [m/s] |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for name in ORDER:
-        r = load(folder / f"{name}-cube.json")
-        if r is None:
-            continue
+    for name, r in present((n, folder / f"{n}-cube.json") for n in ORDER):
         m, q = r["metrics"], distribution(r)
         print(f"| `{name}` | {100 * r['success_rate']:.1f} | {ms(m, 'alpha_max_deg')} | {ms(m, 'v_max')} "
               f"| {ms(m, 'omega_max')} | {ms(m, 'time_s')} | {fails(r)} | {num(q, 'time_s_median')} "
@@ -69,10 +78,7 @@ def heldout() -> None:
     print("| controller (seed 1) | success % | failures | ‖v‖_max [m/s] | time to goal [s] | time median / p95 [s] "
           "| time / t_min | peak ‖v‖ median / max [m/s] |")
     print("|---|---|---|---|---|---|---|---|")
-    for key, label in rows:
-        r = load(root / f"heldout-seed1-{key}-cube.json")
-        if r is None:
-            continue
+    for label, r in present((label, root / f"heldout-seed1-{key}-cube.json") for key, label in rows):
         m, q = r["metrics"], distribution(r)
         print(f"| {label} | {100 * r['success_rate']:.1f} | {fails(r)} | {m['v_max']['mean']:.2f} "
               f"| {m['time_s']['mean']:.2f} | {num(q, 'time_s_median')} / {num(q, 'time_s_p95')} "
@@ -85,10 +91,7 @@ def left() -> None:
     print("| controller (start `left`) | success % | time to goal median / p95 [s] | time / t_min | "
           "peak ‖v‖ median [m/s] | α_max max [deg] | failures |")
     print("|---|---|---|---|---|---|---|")
-    for name in ("mpc-friction", "cvmpc"):
-        r = load(root / f"left-{name}-cube.json")
-        if r is None:
-            continue
+    for name, r in present((n, root / f"left-{n}-cube.json") for n in ("mpc-friction", "cvmpc")):
         q = distribution(r)
         tilt = max(e["alpha_max_deg"] for e in r["episodes"])
         print(f"| `{name}` | {100 * r['success_rate']:.1f} | {num(q, 'time_s_median')} / {num(q, 'time_s_p95')} "
@@ -101,15 +104,13 @@ def fr3() -> None:
     print("| robot | controller | success % | failures | α_max [deg] | time to goal median / p95 [s] | time / t_min "
           "| peak ‖v‖ median [m/s] |")
     print("|---|---|---|---|---|---|---|---|")
-    for robot, prefix in (("Panda", ""), ("FR3", "fr3-")):
-        for name in ("mpc-friction", "cvmpc"):
-            r = load(root / f"{prefix}{name}-cube.json")
-            if r is None:
-                continue
-            m, q = r["metrics"], distribution(r)
-            print(f"| {robot} | `{name}` | {100 * r['success_rate']:.1f} | {fails(r)} | {ms(m, 'alpha_max_deg')} "
-                  f"| {num(q, 'time_s_median')} / {num(q, 'time_s_p95')} | {num(q, 'time_ratio_median')} "
-                  f"| {num(q, 'v_max_median')} |")
+    runs = (((robot, name), root / f"{prefix}{name}-cube.json")
+            for robot, prefix in (("Panda", ""), ("FR3", "fr3-")) for name in ("mpc-friction", "cvmpc"))
+    for (robot, name), r in present(runs):
+        m, q = r["metrics"], distribution(r)
+        print(f"| {robot} | `{name}` | {100 * r['success_rate']:.1f} | {fails(r)} | {ms(m, 'alpha_max_deg')} "
+              f"| {num(q, 'time_s_median')} / {num(q, 'time_s_p95')} | {num(q, 'time_ratio_median')} "
+              f"| {num(q, 'v_max_median')} |")
 
 
 def mcnemar(b: int, c: int) -> float:
@@ -148,10 +149,7 @@ def realtime() -> None:
           "| p95 period | > 22 ms | max period "
           "| rejected | MPC step median / p95 |")
     print("|---|---|---|---|---|---|---|---|---|---|")
-    for name, file in runs:
-        r = load(root / file)
-        if r is None:
-            continue
+    for name, r in present((name, root / file) for name, file in runs):
         pairs = [(g["realtime"]["slip_mm"], g["lockstep"]["slip_m"] * 1e3) for g in r["goals"]]
         within = sum(abs(a - b) <= 2.0 for a, b in pairs)
         lost = [next((str(i + 1) for i, p in enumerate(pairs) if p[j] > 20.0), "none") for j in (0, 1)]
