@@ -54,16 +54,18 @@ class OrientationCost:
     def __init__(self, cfg: OrientationCostConfig):
         self.cfg = cfg
         self._cos_limit = math.cos(math.radians(cfg.tilt_limit))
-        # decided here: the limit part only where it has a weight (acos is the costly part)
-        self._limit: Callable[[torch.Tensor], torch.Tensor] = (
-            self._over_limit if cfg.limit_weight > 0.0 else torch.zeros_like)
+        # decided here: the limit part (acos, the costly part) only where it has a weight
+        self._cost: Callable[[torch.Tensor], torch.Tensor] = (
+            self._level_and_limit if cfg.limit_weight > 0.0 else self._level)
 
     def __call__(self, traj: RolloutTrajectory) -> torch.Tensor:
-        c = traj.tray.R[..., 2, 2]  # cos tilt
-        return self.cfg.weight * (1.0 - c) + self._limit(c)
+        return self._cost(traj.tray.R[..., 2, 2])  # of cos tilt
 
-    def _over_limit(self, c: torch.Tensor) -> torch.Tensor:
-        """limit_weight * relu(tilt - tilt_limit)^2 [deg^2] from cos tilt ``c``: acos of min(c, cos
-        limit), so the angle is only computed (and differentiated) beyond the limit."""
+    def _level(self, c: torch.Tensor) -> torch.Tensor:
+        return self.cfg.weight * (1.0 - c)
+
+    def _level_and_limit(self, c: torch.Tensor) -> torch.Tensor:
+        """The level cost plus limit_weight * relu(tilt - tilt_limit)^2 [deg^2] from cos tilt ``c``:
+        acos of min(c, cos limit), so the angle is only computed (and differentiated) beyond the limit."""
         tilt = torch.rad2deg(torch.acos(torch.clamp(torch.clamp(c, max=self._cos_limit), min=-1.0)))
-        return self.cfg.limit_weight * (tilt - self.cfg.tilt_limit).square()
+        return self._level(c) + self.cfg.limit_weight * (tilt - self.cfg.tilt_limit).square()
