@@ -102,6 +102,23 @@ class _TimedTerm:
         return out
 
 
+class _TimedTail:
+    """A braking tail that appends the wall time of each call [ms] to ``ms`` (bench only)."""
+
+    def __init__(self, tail: Any):
+        self.tail = tail
+        self.ms: list[float] = []
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.tail, name)
+
+    def __call__(self, *args: Any) -> Any:
+        t0 = time.perf_counter()
+        out = self.tail(*args)
+        self.ms.append((time.perf_counter() - t0) * 1e3)
+        return out
+
+
 def bench_kinematics(device: str, batch: int = 10_000, repeats: int = 20, robot: str = "panda") -> dict[str, Any]:
     import torch
 
@@ -141,7 +158,8 @@ def bench_kinematics(device: str, batch: int = 10_000, repeats: int = 20, robot:
 
 def bench_mpc_steps(device: str, steps: int, names: list[str] | None = None, stride: int | None = None,
                     chunk: int | None = None, threads: int | None = None, robot: str = "panda") -> dict[str, Any]:
-    """Median / p95 MPC step of each controller (``names``; default all), its whole period, and for
+    """Median / p95 MPC step of each controller (``names``; default all), its whole period, the
+    braking tail's calls in it (``tail_*_ms``: the planner's tail, without motion bounds), and for
     those with a value term the time inside that term (``value_ms``) and its stride."""
     import torch
 
@@ -165,11 +183,14 @@ def bench_mpc_steps(device: str, steps: int, names: list[str] | None = None, str
         ctrl.reset(q)
         ctrl.set_goal(np.array([0.45, 0.3, 0.5]))
         planner = ctrl.planner()
+        tail = planner.tail = _TimedTail(planner.tail)
         planner.reset(q, 1.0)
         ts, ticks, vals = [], [], []
         for k in range(1, steps + 11):
             if timed is not None:
                 timed.seconds = 0.0
+            if k == 11:
+                tail.ms.clear()
             t0 = time.perf_counter()
             plan = planner.plan(k, step=True)  # the whole period: the MPC step, its plan, the braking tail
             tick = (time.perf_counter() - t0) * 1e3
@@ -181,7 +202,9 @@ def bench_mpc_steps(device: str, steps: int, names: list[str] | None = None, str
         r = {"median_ms": float(np.median(ts)), "p95_ms": float(np.percentile(ts, 95)),
              "tick_median_ms": float(np.median(ticks)), "tick_p95_ms": float(np.percentile(ticks, 95)),
              "N": ctrl.spec.mppi.num_particles, "H": ctrl.spec.mppi.horizon, "device": device,
-             "budget_share": float(np.median(ticks)) / BUDGET_MS, "threads": torch.get_num_threads()}
+             "budget_share": float(np.median(ticks)) / BUDGET_MS, "threads": torch.get_num_threads(),
+             "tail_median_ms": float(np.median(tail.ms)) if tail.ms else 0.0,
+             "tail_p95_ms": float(np.percentile(tail.ms, 95)) if tail.ms else 0.0}
         if timed is not None:
             ve = spec.value_ensemble
             r.update(value_ms=float(np.median(vals)), stride=ve.stride, chunk=ve.chunk,
@@ -365,7 +388,8 @@ def run(args: argparse.Namespace) -> int:
                    f"{m['ensemble_threads']} worker(s))" if "value_ms" in m else "")
             print(f"mpc_step    {name:<16} median {m['median_ms']:5.1f} ms  p95 {m['p95_ms']:5.1f} ms  "
                   f"whole period (step + plan + tail) median {m['tick_median_ms']:5.1f} ms  p95 "
-                  f"{m['tick_p95_ms']:5.1f} ms  N {m['N']} H {m['H']} {m['device']} {m['threads']} thread(s)  = "
+                  f"{m['tick_p95_ms']:5.1f} ms  braking tail median {m['tail_median_ms']:4.2f} ms  p95 "
+                  f"{m['tail_p95_ms']:4.2f} ms  N {m['N']} H {m['H']} {m['device']} {m['threads']} thread(s)  = "
                   f"{100 * m['budget_share']:.0f} % of the 20 ms budget{val}")
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

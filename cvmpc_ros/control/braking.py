@@ -70,14 +70,31 @@ LADDER = (1, 2, 3, 4, 5, 6, 8, 10, 12, 15, 18, 22, 26, 30, 36, 42, 50, 60, 70, 8
 def hermite_stop(q0: np.ndarray, v0: np.ndarray, a0: np.ndarray, duration: float, s: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(q, dq, ddq, jerk), each (len(s), nq), of the stop of the module docstring at fractions s."""
+    basis = _hermite_basis(s)
+    q, v, a = _hermite_eval(basis, q0, v0, a0, duration)
     T = duration
+    j = v0 / T ** 2 * basis[6] + a0 / T * basis[7]
+    return q, v, a, j
+
+
+def _hermite_basis(s: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The polynomials in s (len(s), 1) of :func:`hermite_stop` (constants of a grid)."""
     s = np.asarray(s, dtype=np.float64)[:, None]
     s2, s3, s4 = s * s, s ** 3, s ** 4
-    v = v0 * (2 * s3 - 3 * s2 + 1) + a0 * T * (s3 - 2 * s2 + s)
-    a = v0 / T * (6 * s2 - 6 * s) + a0 * (3 * s2 - 4 * s + 1)
-    j = v0 / T ** 2 * (12 * s - 6) + a0 / T * (6 * s - 4)
-    q = q0 + T * (v0 * (s4 / 2 - s3 + s) + a0 * T * (s4 / 4 - 2 * s3 / 3 + s2 / 2))
-    return q, v, a, j
+    return (2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s,  # v
+            6 * s2 - 6 * s, 3 * s2 - 4 * s + 1,  # a
+            s4 / 2 - s3 + s, s4 / 4 - 2 * s3 / 3 + s2 / 2,  # q
+            12 * s - 6, 6 * s - 4)  # jerk
+
+
+def _hermite_eval(basis: tuple[np.ndarray, ...], q0: np.ndarray, v0: np.ndarray, a0: np.ndarray, T: float
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(q, dq, ddq) of :func:`hermite_stop` on the grid of ``basis`` (:func:`_hermite_basis`)."""
+    bv0, bv1, ba0, ba1, bq0, bq1 = basis[:6]
+    v = v0 * bv0 + a0 * T * bv1
+    a = v0 / T * ba0 + a0 * ba1
+    q = q0 + T * (v0 * bq0 + a0 * T * bq1)
+    return q, v, a
 
 
 class BrakingTail:
@@ -123,6 +140,26 @@ class BrakingTail:
         self.q_hi = np.full(nq, np.inf) if q_upper is None else np.asarray(q_upper, dtype=np.float64)
         self.velocity_bounds = velocity_bounds or _unbounded
         self.bounds_excess = bounds_excess
+        #: (M,) bool, the object check: the model's cone, else the point-mass bound of ``cfg.mu``
+        self._unsafe: Callable[[TrayState], torch.Tensor] = self._unsafe_model if object_violation is not None \
+            else self._unsafe_point
+        self._g_t = torch.as_tensor(self._g)
+        # constants of every call: the candidates' durations, the fine grid's and the ends' polynomials
+        # (those of hermite_stop), the limits with their rounding allowance
+        self._dur = np.asarray(self.ladder, dtype=np.float64)[:, None, None] * self.period  # (C, 1, 1)
+        self._dur2 = self._dur ** 2
+        fine = np.linspace(0.0, 1.0, 41)[None, :, None]
+        ends = np.array([0.0, 1.0])[None, :, None]
+        f2, f3, f4 = fine ** 2, fine ** 3, fine ** 4
+        self._fa = (6 * f2 - 6 * fine, 3 * f2 - 4 * fine + 1)
+        self._fj = (12 * ends - 6, 6 * ends - 4)
+        self._fv = (2 * f3 - 3 * f2 + 1, f3 - 2 * f2 + fine)
+        self._fq = (f4 / 2 - f3 + fine, f4 / 4 - 2 * f3 / 3 + f2 / 2)
+        self._a_tol, self._j_tol = self.a_lim + 1e-9, self.j_lim + 1e-9
+        self._a_full_tol, self._j_full_tol = self.a_full + 1e-9, self.j_full + 1e-9
+        #: per duration n [periods]: the basis of its knots and mid-knots (s = i / 2n), of its knots (s = i / n)
+        self._grid2 = {n: _hermite_basis(np.arange(1, 2 * n + 1) / (2 * n)) for n in self.ladder}
+        self._grid1 = {n: tuple(np.ascontiguousarray(b[1::2]) for b in g) for n, g in self._grid2.items()}
 
     def __call__(self, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -138,18 +175,15 @@ class BrakingTail:
         T = self.period
         # joint limits, all candidates at once: the acceleration is quadratic in s (checked on a
         # fine grid), the jerk linear (checked at the ends)
-        dur = np.asarray(self.ladder, dtype=np.float64)[:, None, None] * T  # (C, 1, 1)
-        fine = np.linspace(0.0, 1.0, 41)[None, :, None]
-        acc = v0 / dur * (6 * fine ** 2 - 6 * fine) + a0 * (3 * fine ** 2 - 4 * fine + 1)
-        ends = np.array([0.0, 1.0])[None, :, None]
-        jerk = v0 / dur ** 2 * (12 * ends - 6) + a0 / dur * (6 * ends - 4)
-        ok_dyn = (np.all(np.abs(acc) <= self.a_lim + 1e-9, axis=(1, 2))
-                  & np.all(np.abs(jerk) <= self.j_lim + 1e-9, axis=(1, 2)))
+        dur = self._dur  # (C, 1, 1)
+        acc = np.abs(v0 / dur * self._fa[0] + a0 * self._fa[1])
+        jerk = np.abs(v0 / self._dur2 * self._fj[0] + a0 / dur * self._fj[1])
+        ok_dyn = np.all(acc <= self._a_tol, axis=(1, 2)) & np.all(jerk <= self._j_tol, axis=(1, 2))
         # positions and velocities on the same grid, against the filter's range (a knot beyond a
         # bound may stay there but not go further)
-        f2, f3, f4 = fine ** 2, fine ** 3, fine ** 4
-        vel = v0 * (2 * f3 - 3 * f2 + 1) + a0 * dur * (f3 - 2 * f2 + fine)
-        pos = q0 + dur * (v0 * (f4 / 2 - f3 + fine) + a0 * dur * (f4 / 4 - 2 * f3 / 3 + f2 / 2))
+        a0_dur = a0 * dur
+        vel = v0 * self._fv[0] + a0_dur * self._fv[1]
+        pos = q0 + dur * (v0 * self._fq[0] + a0_dur * self._fq[1])
         v_lo, v_hi = self.velocity_bounds(pos)
         ok_arm = (np.all((pos >= np.minimum(self.q_lo, q0) - 1e-9) & (pos <= np.maximum(self.q_hi, q0) + 1e-9),
                          axis=(1, 2))
@@ -159,6 +193,14 @@ class BrakingTail:
         if not cands:  # give up acceleration/jerk before positions/velocities; else the least travel
             cands = ([n for n, good in zip(self.ladder, ok_arm, strict=True) if good]
                      or [next((n for n, good in zip(self.ladder, ok_dyn, strict=True) if good), self.ladder[0])])
+        # the stops evaluated in this call, per duration: their knots and mid-knots (q, dq, ddq)
+        stops: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+        def stop(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            if n not in stops:
+                stops[n] = _hermite_eval(self._grid2[n], q0, v0, a0, n * T)
+            return stops[n]
+
         # the object, at the knots and mid-knots (2n tray states per check): start near the duration
         # a point mass needs (peak deceleration 1.5 |v| / T of the tray speed at the start, at the
         # friction bound), then the shortest safe one with growing strides
@@ -170,8 +212,7 @@ class BrakingTail:
         stride = 1
         while i < len(cands):
             n = cands[i]
-            q, v, a, _ = hermite_stop(q0, v0, a0, n * T, np.arange(1, 2 * n + 1) / (2 * n))
-            if not np.any(self._unsafe(self.tray_states(q, v, a)).cpu().numpy()):
+            if not np.any(self._unsafe(self.tray_states(*stop(n))).cpu().numpy()):
                 chosen, feasible = n, True
                 break
             i = len(cands) - 1 if i < len(cands) - 1 and i + stride >= len(cands) else i + stride
@@ -179,34 +220,37 @@ class BrakingTail:
         if self.bounds_excess is not None:
             # within the full datasheet limits (not only the braking fractions): what a stop may use
             # to keep the motion bounds
-            ok_full = ok_arm & (np.all(np.abs(acc) <= self.a_full + 1e-9, axis=(1, 2))
-                                & np.all(np.abs(jerk) <= self.j_full + 1e-9, axis=(1, 2)))
+            ok_full = ok_arm & (np.all(acc <= self._a_full_tol, axis=(1, 2))
+                                & np.all(jerk <= self._j_full_tol, axis=(1, 2)))
             harder = [n for n, good in zip(self.ladder, ok_full, strict=True) if good]
-            kept, in_bounds = self._within_bounds(q0, v0, a0, sorted(set(cands) | set(harder)), chosen)
+            kept, in_bounds = self._within_bounds(q0, sorted(set(cands) | set(harder)), chosen, stop)
             # a shorter stop than the object check chose gives up the object (and maybe the fractions)
             feasible = feasible and in_bounds and kept == chosen
             chosen = kept
         self.last_feasible = feasible and any(ok)
-        q, v, a, _ = hermite_stop(q0, v0, a0, chosen * T, np.arange(1, chosen + 1) / chosen)
+        if chosen in stops:  # its knots: every other state of the one checked
+            q, v, a = (np.ascontiguousarray(x[1::2]) for x in stops[chosen])
+        else:
+            q, v, a = _hermite_eval(self._grid1[chosen], q0, v0, a0, chosen * T)
         v[-1] = 0.0  # exactly at rest (a JTC rejects a last point with |v| > float32 epsilon)
         a[-1] = 0.0
         return q, v, a
 
-    def _within_bounds(self, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray, cands: list[int], chosen: int
-                       ) -> tuple[int, bool]:
+    def _within_bounds(self, q0: np.ndarray, cands: list[int], chosen: int,
+                       stop: Callable[[int], tuple[np.ndarray, np.ndarray, np.ndarray]]) -> tuple[int, bool]:
         """``chosen`` if its stop keeps the motion bounds (no further out than q0), else the longest
         shorter candidate that does (a bisection: shorter stops travel less), else the shortest;
-        and whether the result keeps them. States checked: the knots and mid-knots."""
+        and whether the result keeps them. States checked: the knots and mid-knots (``stop(n)``)."""
         assert self.bounds_excess is not None
         excess = self.bounds_excess
-        allowed = max(float(excess(q0[None])[0]), 0.0) + 1e-9
+        first = excess(np.concatenate([q0[None], stop(chosen)[0]]))  # q0 and the chosen stop, in one call
+        allowed = max(float(first[0]), 0.0) + 1e-9
+        if np.all(first[1:] <= allowed):
+            return chosen, True
 
         def keeps(n: int) -> bool:
-            q, _, _, _ = hermite_stop(q0, v0, a0, n * self.period, np.arange(1, 2 * n + 1) / (2 * n))
-            return bool(np.all(excess(q) <= allowed))
+            return bool(np.all(excess(stop(n)[0]) <= allowed))
 
-        if keeps(chosen):
-            return chosen, True
         shorter = [n for n in cands if n < chosen]
         lo, hi = 0, len(shorter)  # bisection for the last index that keeps the bounds
         while lo < hi:
@@ -219,11 +263,14 @@ class BrakingTail:
             return shorter[lo - 1], True
         return (shorter[0] if shorter else chosen), False
 
-    def _unsafe(self, tray: TrayState) -> torch.Tensor:
-        """(M,) bool: the object would slip, tip or lift at these tray states."""
-        if self.violation is not None:
-            return self.violation(tray) > 1e-9
-        g = torch.as_tensor(self._g, dtype=tray.a.dtype, device=tray.a.device)
+    def _unsafe_model(self, tray: TrayState) -> torch.Tensor:
+        """(M,) bool: the object would slip, tip or lift at these tray states (the controller's model)."""
+        assert self.violation is not None
+        return self.violation(tray) > 1e-9
+
+    def _unsafe_point(self, tray: TrayState) -> torch.Tensor:
+        """(M,) bool: a point mass on the tray would slip or lift at these tray states (``cfg.mu``)."""
+        g = self._g_t.to(dtype=tray.a.dtype, device=tray.a.device)
         f = tray.a - g  # (M, 3) specific force the tray must apply, world
         n = tray.R[..., :, 2]  # tray normal
         fn = (f * n).sum(-1)

@@ -116,10 +116,8 @@ class WaiterController:
     def panda_tray_states(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> TrayState:
         """Tray states of a few (M, nq) joint states by Pinocchio (float64 torch fields (M, ...)):
         for a handful of states much cheaper than the batched torch recursion."""
-        rows = [self.panda.tray_state(np.ascontiguousarray(q[i]), np.ascontiguousarray(dq[i]),
-                                      np.ascontiguousarray(ddq[i])) for i in range(len(q))]
-        keys = ("p", "R", "v", "w", "a", "alpha")
-        return TrayState(*(torch.from_numpy(np.stack([r[k] for r in rows])) for k in keys))
+        st = self.panda.tray_states(q, dq, ddq)
+        return TrayState(*(torch.from_numpy(st[k]) for k in ("p", "R", "v", "w", "a", "alpha")))
 
     def planner(self, bounds: MotionBounds | None = None) -> RollingPlanner:
         """A rolling-trajectory planner over this controller (spec sections ``rolling``, ``braking``):

@@ -86,7 +86,7 @@ class MotionBounds:
         """For knots q (n, nq): (n,) [m] how far the tray origin is outside the workspace box (the box
         itself, without the margin) and (n, S) [m] how far each sphere reaches below the floor (table
         + clearance), 0 where inside."""
-        c = self.kin.centers(torch.from_numpy(np.array(q, dtype=np.float64))).numpy()  # (n, S + 1, 3)
+        c = self.kin.centers_numpy(np.asarray(q, dtype=np.float64))  # (n, S + 1, 3)
         tray = c[:, -1]
         box = np.max(np.maximum(np.maximum(self.lo - tray, tray - self.hi), 0.0), axis=1)
         depth = np.maximum(self.floor - (c[:, : self.n_spheres, 2] - self._radii), 0.0)  # (n, S)

@@ -11,8 +11,10 @@ robot-independently:
 
 :class:`SphereKinematics` computes the sphere centres for joint states of any leading shape in
 torch, states first: one rotation (Rodrigues, from the model's joint placements and axes) and one
-3x3 product per joint, then one gather of the joint frames for all spheres. Every constant comes
-from the model; nothing but the spheres themselves is typed here.
+3x3 product per joint, then one gather of the joint frames for all spheres; for a few states (the
+knots the motion bounds check) :meth:`SphereKinematics.centers_numpy` does the same in numpy, with
+homogeneous 4x4 transforms. Every constant comes from the model; nothing but the spheres themselves
+is typed here.
 """
 
 from __future__ import annotations
@@ -119,6 +121,16 @@ class SphereKinematics:
             return torch.as_tensor(np.asarray(x, dtype=np.float64), dtype=dtype, device=self.device)
 
         self._k0, self._k1, self._k2, self._t = t(k0), t(k1), t(k2), t(trans)  # (nq, 3, 3), (nq, 3)
+        # the same constants for :meth:`centers_numpy`, float64 numpy, homogeneous: each joint's
+        # [placement * rotation, translation; 0 0 0 1] = L0 + sin q L1 + (1 - cos q) L2
+        nq = self.nq
+        self._hom = np.zeros((3, nq, 4, 4))
+        self._hom[0, :, :3, :3], self._hom[1, :, :3, :3], self._hom[2, :, :3, :3] = k0, k1, k2
+        self._hom[0, :, :3, 3] = trans
+        self._hom[0, :, 3, 3] = 1.0
+        self._idx_np = np.array(idx, dtype=np.intp)
+        self._c_hom = np.concatenate([np.reshape(np.array(centers, dtype=np.float64), (-1, 3)),
+                                      np.ones((len(centers), 1))], axis=1)  # (S, 4)
         self._idx = torch.as_tensor(idx, dtype=torch.long, device=self.device)  # (S,) joint of each sphere
         self._c = t(np.reshape(centers, (-1, 3)))  # (S, 3) centres in their joint's frame
         self.radii = t([s.radius for s in self.spheres])  #: (S,) [m]
@@ -150,3 +162,17 @@ class SphereKinematics:
         R, p = self.joint_frames(q)
         Rs, ps = R[..., self._idx, :, :], p[..., self._idx, :]  # (..., S, 3, 3), (..., S, 3)
         return ps + (Rs @ self._c[..., None])[..., 0]
+
+    def centers_numpy(self, q: np.ndarray) -> np.ndarray:
+        """(M, S, 3) [m] world centres of the spheres at q (M, nq), in float64 numpy: :meth:`centers`
+        to rounding (1e-15 m), for a few states, where the overhead of the torch calls would dominate."""
+        q = np.asarray(q, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != self.nq:
+            raise ValueError(f"expected shape (M, {self.nq}), got {q.shape}")
+        h0, h1, h2 = self._hom
+        local = h0 + np.sin(q)[..., None, None] * h1 + (1.0 - np.cos(q))[..., None, None] * h2  # (M, nq, 4, 4)
+        H = np.empty_like(local)  # world <- joint i
+        H[:, 0] = local[:, 0]
+        for i in range(1, self.nq):
+            np.matmul(H[:, i - 1], local[:, i], out=H[:, i])
+        return np.einsum("msij,sj->msi", H[:, self._idx_np, :3, :], self._c_hom)

@@ -8,8 +8,10 @@ with the hand added where the file lacks it, or a running robot's ``robot_descri
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -34,6 +36,17 @@ class RobotModel:
     model: pin.Model
     tray_frame_id: int
     config: RobotConfig
+    #: per-thread pin.Data of :meth:`tray_states` (not copied, not pickled, not compared)
+    _scratch: threading.local = field(default_factory=threading.local, init=False, repr=False, compare=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        state.pop("_scratch", None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        object.__setattr__(self, "_scratch", threading.local())
 
     @property
     def nq(self) -> int:
@@ -73,6 +86,35 @@ class RobotModel:
             "alpha": np.array(acc.angular),
             "J": np.array(jac),
         }
+
+    def tray_states(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> dict[str, np.ndarray]:
+        """Reference tray states of a few configurations (M, nq) each, by Pinocchio: the fields of
+        :meth:`tray_state` but J, stacked: p (M, 3), R (M, 3, 3), v, w, a, alpha (M, 3).
+
+        For a handful of states (the braking tail's): no Jacobian, one pin.Data reused (one per
+        thread, so concurrent calls from several threads are safe).
+        """
+        q, dq, ddq = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, dq, ddq))
+        m = len(q)
+        p, v, w, a, alpha = (np.empty((m, 3)) for _ in range(5))
+        R = np.empty((m, 3, 3))
+        data = getattr(self._scratch, "data", None)
+        if data is None:
+            data = self._scratch.data = self.model.createData()
+        model, fid = self.model, self.tray_frame_id
+        frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for i in range(m):
+            pin.forwardKinematics(model, data, q[i], dq[i], ddq[i])
+            oMf = pin.updateFramePlacement(model, data, fid)
+            vel = pin.getFrameVelocity(model, data, fid, frame)
+            acc = pin.getFrameClassicalAcceleration(model, data, fid, frame)
+            p[i] = oMf.translation
+            R[i] = oMf.rotation
+            v[i] = vel.linear
+            w[i] = vel.angular
+            a[i] = acc.linear
+            alpha[i] = acc.angular
+        return {"p": p, "R": R, "v": v, "w": w, "a": a, "alpha": alpha}
 
 
 #: the old name, kept for the code written when the Panda was the only robot
