@@ -28,3 +28,27 @@ paper:
     CV-MPC performs comparably to the demonstrator with the true object properties (MPC_friction)
     and surpasses the other baselines in success or in dynamic behaviour (bar charts; the numbers
     are in the figure only).
+  claims:  # checked on our cells in docs/study.md (cvmpc_ros/evaluation/claims.py); "comparable" and
+    # "high" are our thresholds: the figure's numbers are not in the LaTeX
+    - text: "CV-MPC succeeds about as often as the demonstrator with the true object properties (MPC_friction)."
+      paper: "comparable (figure only)"
+      check: {kind: within, a: {controller: cvmpc}, b: {controller: mpc-friction}, by: 10}
+    - text: "CV-MPC's motions are about as fast as MPC_friction's (similar dynamic behaviour)."
+      paper: "similar (figure only)"
+      check: {kind: within, a: {controller: cvmpc}, b: {controller: mpc-friction}, metric: v_max, by: 0.1}
+    - text: "CV-MPC significantly outperforms the demonstrator that believes a wrong friction coefficient
+        (MPC_biased)."
+      paper: "significantly higher (figure only)"
+      check: {kind: greater, a: {controller: cvmpc}, b: {controller: mpc-biased}, significant: true}
+    - text: "MPC_orientation achieves a high success rate."
+      paper: "high (figure only)"
+      check: {kind: at_least, cell: {controller: mpc-orientation}, success: 80}
+    - text: "MPC_orientation is notably slower than CV-MPC."
+      paper: "notably slower (figure only)"
+      check: {kind: greater, a: {controller: mpc-orientation}, b: {controller: cvmpc}, metric: time_median_s}
+    - text: "MPC_orientation is conservative: it tilts the tray less than CV-MPC."
+      paper: "conservative (figure only)"
+      check: {kind: greater, a: {controller: cvmpc}, b: {controller: mpc-orientation}, metric: alpha_max_deg}
+    - text: "MPC_learned_cost succeeds less often than CV-MPC (sparse cost, no long-horizon reasoning)."
+      paper: "worse (figure only)"
+      check: {kind: greater, a: {controller: cvmpc}, b: {controller: mpc-learned-cost}}

@@ -21,3 +21,15 @@ paper:
     As the true mu falls below the demonstrator's belief of 0.6, CV-MPC succeeds more often than
     the demonstrator: it learns from the demonstrator's failures (20 trials per mu; numbers in the
     figure only).
+  claims:  # checked on our cells in docs/study.md (cvmpc_ros/evaluation/claims.py)
+    - text: "Over the four true mu below the demonstrator's belief, CV-MPC succeeds more often than the biased
+        demonstrator it learned from (80 paired trials)."
+      paper: "CV-MPC higher (figure only)"
+      check: {kind: greater, a: {controller: cvmpc}, b: {controller: mpc-biased}, significant: true}
+    - text: "At the true mu of 0.3, CV-MPC succeeds more often than the biased demonstrator."
+      paper: "CV-MPC higher as mu falls (figure only)"
+      check: {kind: greater, a: {object: cube, controller: cvmpc}, b: {object: cube, controller: mpc-biased}}
+    - text: "At the lowest true mu, 0.2, CV-MPC succeeds more often than the biased demonstrator."
+      paper: "CV-MPC higher as mu falls (figure only)"
+      check: {kind: greater, a: {object: objects/cube_mu0.2.yaml, controller: cvmpc},
+              b: {object: objects/cube_mu0.2.yaml, controller: mpc-biased}}

@@ -36,3 +36,9 @@ paper:
     succeeds in 80 % or more of the trials on every household test object (80 trials each: 60 from
     the centre, 20 from the left); on average peak speed 0.62 m/s, angular speed 0.75 rad/s, tilt
     12.93 deg.
+  claims:  # checked on our cells in docs/study.md (cvmpc_ros/evaluation/claims.py); an object's cell is
+    # its 60 centre and 20 left episodes pooled, as the paper's 80 trials
+    - text: "CV-MPC succeeds in 80 % or more of the 80 trials on every test object, none of them seen in
+        training."
+      paper: "≥ 80 % on every household object"
+      check: {kind: at_least, each: {object: [brick, flat_box, offset_cube, puck, small_cube]}, success: 80}

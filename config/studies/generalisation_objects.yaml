@@ -25,3 +25,13 @@ paper:
     88.3, 83.3, 85.0, 78.3, 81.7 %).
   cells:
     - {values: {object: cube_real}, success: 95.0}
+  claims:  # checked on our cells in docs/study.md (cvmpc_ros/evaluation/claims.py)
+    - text: "CV-MPC succeeds in about 95 % of the trials with the training cube (our bar: 90 %)."
+      check: {kind: at_least, cell: {object: cube_real}, success: 90}
+    - text: "CV-MPC does best on the training cube."
+      paper: "95.0 % against 73.3–88.3 %"
+      check: {kind: best_at, at: {object: cube_real}}
+    - text: "On each of the 8 unseen convex objects the success declines only marginally (our bar: 70 %)."
+      paper: "73.3–88.3 %"
+      check: {kind: at_least, each: {object: [small_cube, brick, flat_box, offset_cube, puck, can, glass,
+                                              top_heavy_box]}, success: 70}

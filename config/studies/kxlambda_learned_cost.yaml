@@ -29,3 +29,14 @@ paper:
     at λ = 1, dropping sharply at other λ (numbers in the figure only).
   cells:
     - {values: {members: 100, lam: 1.0}, text: "best"}
+  claims:  # checked on our cells in docs/study.md (cvmpc_ros/evaluation/claims.py)
+    - text: "K = 100 with λ = 1 gives the learned cost's best success (ties count)."
+      check: {kind: best_at, at: {members: 100, lam: 1.0}}
+    - text: "The success drops sharply at λ other than 1 (our bar: λ = 1 beats the other λ by more than 20
+        points, all K pooled)."
+      paper: "high only at λ = 1 (figure only)"
+      check: {kind: greater, a: {lam: 1.0}, b: {lam: [2.0, 5.0, 10.0, 20.0, 50.0]}, by: 20}
+    - text: "The learned one-step cost succeeds less often overall than the value ensemble (Fig. 3a), every cell
+        of each heatmap pooled."
+      paper: "lower overall (figure only)"
+      check: {kind: greater, a: {study: kxlambda_value}, b: {}}

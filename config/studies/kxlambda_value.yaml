@@ -29,3 +29,10 @@ paper:
     (the heatmap's numbers are in the figure only, not in the LaTeX).
   cells:
     - {values: {members: 80, lam: 20.0}, text: "best"}
+  claims:  # checked on our cells in docs/study.md (cvmpc_ros/evaluation/claims.py)
+    - text: "K = 80 with λ = 20 gives the best success of the heatmap (ties count)."
+      check: {kind: best_at, at: {members: 80, lam: 20.0}}
+    - text: "The success is robust across a range of K and λ (our reading, the figure's numbers not being in the
+        LaTeX: every cell with K ≥ 20 and λ ≥ 5 succeeds in 80 % or more)."
+      paper: "robust across a range (figure only)"
+      check: {kind: at_least, each: {members: [20, 40, 80, 100], lam: [5.0, 10.0, 20.0, 50.0]}, success: 80}

@@ -31,3 +31,17 @@ paper:
     - {values: {train.obs: vel_acc_rot, start: left}, success: 56.67}
     - {values: {train.obs: vel_acc, start: left}, success: 5.0}
     - {values: {train.obs: rot, start: left}, success: 66.67}
+  claims:  # checked on our cells in docs/study.md (cvmpc_ros/evaluation/claims.py)
+    - text: "From the training start, every observation set with the rotation (full, vel_acc_rot, rot) succeeds in
+        (about) every episode."
+      check: {kind: at_least, each: {train.obs: [full, vel_acc_rot, rot], start: center}, success: 95}
+    - text: "From the training start, the set without the rotation (vel_acc) mostly fails: the rotation is the
+        critical observation."
+      check: {kind: below, cell: {train.obs: vel_acc, start: center}, success: 50}
+    - text: "From a start never seen in training, the rotation alone (rot) generalises best."
+      paper: "rot 66.7 %, the best"
+      check: {kind: best_at, among: {start: left}, at: {train.obs: rot}}
+    - text: "From the unseen start the sets rank rot > vel_acc_rot > full > vel_acc: the position hinders
+        generalising, the rotation is needed."
+      check: {kind: order, cells: [{train.obs: rot, start: left}, {train.obs: vel_acc_rot, start: left},
+                                   {train.obs: full, start: left}, {train.obs: vel_acc, start: left}]}

@@ -28,3 +28,19 @@ paper:
   cells:
     - {values: {controller: cvmpc}, success: 100.0}
     - {values: {controller: cvmpc-pwp}, text: "< 50"}
+  claims:  # checked on our cells in docs/study.md (cvmpc_ros/evaluation/claims.py)
+    - text: "Initial-state pessimism (ISP, cvmpc) succeeds in (about) every episode."
+      check: {kind: at_least, cell: {controller: cvmpc}, success: 95}
+    - text: "Over-pessimism makes point-wise pessimism (PWP) succeed in less than half of the episodes."
+      check: {kind: below, cell: {controller: cvmpc-pwp}, success: 50}
+    - text: "ISP succeeds more often than PWP."
+      check: {kind: greater, a: {controller: cvmpc}, b: {controller: cvmpc-pwp}, significant: true}
+    - text: "PWP's successful motions are less dynamic: they tilt the tray less than ISP's."
+      paper: "lower for PWP (figure only)"
+      check: {kind: greater, a: {controller: cvmpc}, b: {controller: cvmpc-pwp}, metric: alpha_max_deg}
+    - text: "PWP's successful motions are less dynamic: a lower peak speed than ISP's."
+      paper: "lower for PWP (figure only)"
+      check: {kind: greater, a: {controller: cvmpc}, b: {controller: cvmpc-pwp}, metric: v_max}
+    - text: "PWP's successful motions are less dynamic: a lower peak angular speed than ISP's."
+      paper: "lower for PWP (figure only)"
+      check: {kind: greater, a: {controller: cvmpc}, b: {controller: cvmpc-pwp}, metric: omega_max}

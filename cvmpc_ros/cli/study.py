@@ -19,8 +19,9 @@ def register(sub: Any) -> None:
             "interval and paired comparisons (exact McNemar) beside the paper's numbers, the figures "
             "in DOCS/study/, and regenerate DOCS/study.md from all the study JSONs. The cells go to "
             "WORK/NAME/ (resumable: an interrupted study continues), demonstrations and models to "
-            "WORK/_cache/, shared by studies with the same settings. --report only regenerates "
-            "DOCS/study.md from the JSONs."
+            "WORK/_cache/, shared by studies with the same settings. DOCS/study.md checks each paper "
+            "claim of the studies (paper.claims) on the JSONs: reproduced, not reproduced or not run. "
+            "--report only regenerates DOCS/study.md from the JSONs and the claims."
         ),
     )
     p.add_argument("name", nargs="?", default=None, help="a study name, a study YAML, or 'all'")
@@ -28,7 +29,8 @@ def register(sub: Any) -> None:
     p.add_argument("--episodes-scale", type=float, default=1.0, metavar="F",
                    help="episodes per cell times F (at least 1; its cells go to WORK/NAME-xF/): a quick look, "
                         "not the paper's counts")
-    p.add_argument("--report", action="store_true", help="only regenerate DOCS/study.md from DOCS/study/*.json")
+    p.add_argument("--report", action="store_true",
+                   help="only regenerate DOCS/study.md from DOCS/study/*.json and the studies' claims")
     p.add_argument("--docs", type=Path, default=Path("docs"), help="where study.md and study/ go (default docs)")
     p.add_argument("--work", type=Path, default=Path("out/study"), help="cells, demonstrations, models")
     p.set_defaults(func=run)

@@ -14,8 +14,11 @@ A study file::
       source: "Tab. III"
       cells:                      # optional: the paper's number of single cells
         - {sweep: main, values: {train.obs: rot, start: center}, success: 100.0}
+      claims:                     # optional: the claims, checked on our cells (cvmpc_ros/evaluation/claims.py)
+        - {text: "rot succeeds from the training start", check: {kind: at_least, cell: {train.obs: rot}, success: 95}}
 
-Every table of ``docs/study.md`` is made by :func:`write_report` from the JSONs alone, so
+Every table of ``docs/study.md`` is made by :func:`write_report` from the JSONs and the studies'
+``paper.claims`` (each checked on the JSONs' cells, :mod:`cvmpc_ros.evaluation.claims`), so
 ``cvmpc study --report`` regenerates the whole page.
 """
 
@@ -31,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from cvmpc_ros.errors import ConfigError, InputError, NotFoundError
+from cvmpc_ros.evaluation.claims import NOT_REPRODUCED, NOT_RUN, REPRODUCED, Claim, describe, evaluate, parse_claims
 from cvmpc_ros.evaluation.metrics import EpisodeResult
 from cvmpc_ros.evaluation.sweep import (
     SweepSpec,
@@ -45,7 +49,7 @@ from cvmpc_ros.evaluation.sweep import (
 from cvmpc_ros.yamlio import load_yaml
 
 STUDY_KEYS = ("title", "description", "sweeps", "paired", "paper")
-PAPER_KEYS = ("note", "source", "cells")
+PAPER_KEYS = ("note", "source", "cells", "claims")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]*$")
 
 
@@ -68,6 +72,7 @@ class Study:
     paper_note: str
     paper_source: str
     paper_cells: tuple[PaperCell, ...]
+    claims: tuple[Claim, ...] = ()
 
 
 def studies_dir() -> Path:
@@ -110,8 +115,9 @@ def scale_episodes(data: Mapping[str, Any], scale: float) -> dict[str, Any]:
     return d
 
 
-def load_study(name_or_path: str | Path, episodes_scale: float = 1.0) -> Study:
-    """Read and validate a study (module docstring); errors name the file and the key."""
+def load_study(name_or_path: str | Path, episodes_scale: float = 1.0, *, with_claims: bool = True) -> Study:
+    """Read and validate a study (module docstring); errors name the file and the key.
+    ``with_claims`` False skips the claims (another study's claims read this study's sweeps)."""
     path = resolve_study(name_or_path)
     raw = load_yaml(path)
     for key in raw:
@@ -153,9 +159,17 @@ def load_study(name_or_path: str | Path, episodes_scale: float = 1.0) -> Study:
         if not isinstance(paper.get(key, ""), str):
             raise ConfigError("expected a string", path=path, field=f"paper.{key}")
     pcells = _paper_cells(paper.get("cells") or [], dict(sweeps), path)
+    claims = parse_claims(paper.get("claims") or [], dict(sweeps), paired, path, _sweeps_of) if with_claims else []
     return Study(name=path.stem, path=path, title=title, description=desc.strip(), sweeps=tuple(sweeps),
                  paired=paired, paper_note=str(paper.get("note", "")).strip(),
-                 paper_source=str(paper.get("source", "")), paper_cells=tuple(pcells))
+                 paper_source=str(paper.get("source", "")), paper_cells=tuple(pcells), claims=tuple(claims))
+
+
+def _sweeps_of(name: str) -> dict[str, SweepSpec]:
+    """A shipped study's sweeps, for a claim that reads another study's cells."""
+    if name not in study_names():
+        raise ConfigError(f"no study '{name}'; known: {', '.join(study_names())}")
+    return dict(load_study(name, with_claims=False).sweeps)
 
 
 def _paper_cells(raw: Any, sweeps: Mapping[str, SweepSpec], path: Path) -> list[PaperCell]:
@@ -321,9 +335,56 @@ def _val(v: Any) -> str:
     return str(v)
 
 
-def study_markdown(d: Mapping[str, Any]) -> list[str]:
-    """The section of one study JSON."""
-    lines = [f"## {d['title']}", ""]
+def _md(s: str) -> str:
+    return s.replace("|", "\\|").replace("\n", " ")
+
+
+def _paper_of(claim: Claim, study: Study) -> str:
+    """The claim's ``paper`` words, else the paper's numbers of the single cells its check reads."""
+    if claim.paper:
+        return claim.paper
+    specs = dict(study.sweeps)
+    by_name = {(c.sweep, cell_name(_ordered(c.values, specs[c.sweep]))): c for c in study.paper_cells}
+    out: list[str] = []
+    for r in claim.check.refs:
+        for sweep, values in r.expected if r.study is None else ():
+            p = by_name.get((sweep, cell_name(dict(values))))
+            if p is not None:
+                label = ", ".join(f"{k}={_val(v)}" for k, v in values if len(r.values.get(k, ())) != 1) \
+                    or r.label()
+                num = f"{p.success:.1f} %" if p.success is not None else ""
+                text = f"{label}: " + " ".join(x for x in (num, p.text) if x)
+                if text not in out:
+                    out.append(text)
+    return "; ".join(out) or "–"
+
+
+def claims_table(study: Study, results: Mapping[str, Mapping[str, Any]]) -> tuple[list[str], dict[str, int]]:
+    """The "Claims" table of ``study`` on the study JSONs ``results`` (name -> JSON), and the count
+    of each verdict."""
+    counts = {REPRODUCED: 0, NOT_REPRODUCED: 0, NOT_RUN: 0}
+    if not study.claims:
+        return ["No claims are listed for this study (`paper.claims` of its YAML).", ""], counts
+    lines = ["| claim | check | paper | ours | verdict |", "|---|---|---|---|---|"]
+    for c in study.claims:
+        v = evaluate(c, study.name, results, study.paired)
+        counts[v.status] += 1
+        verdict = f"**{v.status}**" if v.status == NOT_REPRODUCED else v.status
+        lines.append(f"| {_md(c.text)} | {_md(describe(c.check))} | {_md(_paper_of(c, study))} "
+                     f"| {_md(v.ours)} | {verdict} |")
+    return [*lines, ""], counts
+
+
+CLAIMS_NOTE = ("Each claim is checked on our cells as its check column says: success rates as point estimates "
+               "(95 % Wilson interval in brackets, successes/episodes in parentheses), metrics as mean ± "
+               "standard error over the successful episodes; a filter that matches several cells pools their "
+               "episodes; `paired p` is the exact McNemar test on the same goals. `not run`: a cell the check "
+               "needs has no result yet.")
+
+
+def study_markdown(d: Mapping[str, Any], claims: Sequence[str] = ()) -> list[str]:
+    """The section of one study JSON; ``claims``: its "Claims" table (:func:`claims_table`)."""
+    lines = [f'<a id="{d["name"]}"></a>', "", f"## {d['title']}", ""]
     if d.get("description"):
         lines += [d["description"], ""]
     paper = d.get("paper", {})
@@ -333,6 +394,10 @@ def study_markdown(d: Mapping[str, Any]) -> list[str]:
     lines += [f"Made by `{d['command']}` from `{d['spec']}`"
               + ("" if d.get("episodes_scale", 1.0) == 1.0 else
                  f" — **episodes scaled by {d['episodes_scale']:g}: not the paper's counts**") + ".", ""]
+    if claims:
+        lines += ["### Claims", "", *claims]
+        if len(d["sweeps"]) == 1:
+            lines += ["### Cells", ""]
     by_name = {(c["sweep"], c["name"]): c for c in paper.get("cells", [])}
     for sname, sw in d["sweeps"].items():
         keys = sw["keys"]
@@ -373,33 +438,71 @@ def study_markdown(d: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _spec_of(d: Mapping[str, Any]) -> Study | None:
+    """The study YAML a JSON was made from (its ``spec``, else the shipped one of its name), None when gone."""
+    spec = Path(str(d.get("spec", "")))
+    if spec.suffix in (".yaml", ".yml") and spec.is_file():
+        return load_study(spec)
+    if d["name"] in study_names():
+        return load_study(d["name"])
+    return None
+
+
 def write_report(docs: str | Path = "docs") -> Path:
-    """Regenerate ``docs/study.md`` from every ``docs/study/*.json``."""
+    """Regenerate ``docs/study.md`` from every ``docs/study/*.json``, the claims of each study
+    (``paper.claims`` of its YAML) checked on them."""
     docs = Path(docs)
-    files = sorted((docs / "study").glob("*.json"))
-    lines = ["# The paper's experiments, re-run", "",
-             "Generated by `cvmpc study --report` from `docs/study/*.json` (each study by the command shown "
-             "in its section; `cvmpc study all` runs them all). Success rates with 95 % Wilson intervals; "
-             "α_max, ‖v‖_max as mean ± standard error over the successful episodes; the paper's numbers "
-             "from its LaTeX source. Do not edit by hand.", ""]
-    done = set()
-    for f in files:
+    results: dict[str, dict[str, Any]] = {}
+    for f in sorted((docs / "study").glob("*.json")):
         try:
             d = json.loads(f.read_text())
-            lines += study_markdown(d)
+            results[str(d["name"])] = d
         except (ValueError, KeyError, TypeError) as exc:
             raise InputError(f"{f}: not a study JSON of cvmpc study ({exc})") from exc
-        done.add(d["name"])
-    pending = [n for n in study_names() if n not in done]
+    body: list[str] = []
+    summary: list[tuple[str, str, dict[str, int] | None, str]] = []  # anchor, title, counts, note
+    for name, d in results.items():
+        st = _spec_of(d)
+        try:
+            table, counts = claims_table(st, results) if st is not None else (
+                ["The study's YAML is gone: no claims to check.", ""], None)
+            body += study_markdown(d, table)
+        except (ValueError, KeyError, TypeError) as exc:
+            raise InputError(f"{docs / 'study' / name}.json: not a study JSON of cvmpc study ({exc})") from exc
+        scale = d.get("episodes_scale", 1.0)
+        summary.append((name, d["title"], counts, "" if scale == 1.0 else f"episodes scaled by {scale:g}"))
+    pending = [load_study(n) for n in study_names() if n not in results]
     if pending:
-        lines += ["## Not run yet", "",
-                  "| study | paper | cells | episodes | command |", "|---|---|---|---|---|"]
-        for n in pending:
-            st = load_study(n)
+        body += ["## Not run yet", "",
+                 "| study | paper | cells | episodes | command |", "|---|---|---|---|---|"]
+        for st in pending:
             cs = [c for _, spec in st.sweeps for c in cells(spec)]
-            lines.append(f"| {st.title} | {st.paper_source or '–'} | {len(cs)} | "
-                         f"{sum(int(c.eval.get('episodes', 60)) for c in cs)} | `{study_command(n, 1.0)}` |")
-        lines.append("")
+            body.append(f"| {st.title} | {st.paper_source or '–'} | {len(cs)} | "
+                        f"{sum(int(c.eval.get('episodes', 60)) for c in cs)} | `{study_command(st.name, 1.0)}` |")
+        body.append("")
+        for st in pending:
+            table, counts = claims_table(st, results)
+            src = f" ({st.paper_source})" if st.paper_source else ""
+            body += [f'<a id="{st.name}"></a>', "", f"### {st.title}", "",
+                     f"**Paper{src}:** {st.paper_note}", "", f"Not run yet: `{study_command(st.name, 1.0)}`.", "",
+                     *table]
+            summary.append((st.name, st.title, counts, "not run yet"))
+    lines = ["# The paper's experiments, re-run", "",
+             "Generated by `cvmpc study --report` from `docs/study/*.json` (each study by the command shown "
+             "in its section; `cvmpc study all` runs them all) and the claims of `config/studies/*.yaml` "
+             "(`paper.claims`). Success rates with 95 % Wilson intervals; "
+             "α_max, ‖v‖_max as mean ± standard error over the successful episodes; the paper's numbers "
+             "from its LaTeX source. Do not edit by hand.", "",
+             "## The paper's claims: reproduced or not", "", CLAIMS_NOTE, "",
+             "| study | reproduced | not reproduced | not run | note |", "|---|---|---|---|---|"]
+    for anchor, title, counts, note in summary:
+        if counts is None:
+            lines.append(f"| [{title}](#{anchor}) | | | | no claims: the YAML is gone |")
+            continue
+        lines.append(f"| [{title}](#{anchor}) | {counts[REPRODUCED]} | {counts[NOT_REPRODUCED]} "
+                     f"| {counts[NOT_RUN]} | {note} |")
+    total = {k: sum(c[k] for _, _, c, _ in summary if c is not None) for k in (REPRODUCED, NOT_REPRODUCED, NOT_RUN)}
+    lines += [f"| all | {total[REPRODUCED]} | {total[NOT_REPRODUCED]} | {total[NOT_RUN]} | |", "", *body]
     out = docs / "study.md"
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(".study.md.tmp")
