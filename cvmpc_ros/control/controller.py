@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from cvmpc_ros.control.approach_guide import ApproachGuide
 from cvmpc_ros.control.braking import BrakingTail
 from cvmpc_ros.control.costs.base import CostTerm
 from cvmpc_ros.control.costs.friction_cone import FrictionConeCost
@@ -103,8 +104,15 @@ class WaiterController:
         t_h = torch.cumsum(torch.tensor(dts, dtype=dtype, device=self.device), 0)
         costs = build_costs(spec, panda, t_h, obj, dtype, self.device) + list(extra_costs)
         acc = torch.tensor(panda.config.limits.acceleration, dtype=dtype, device=self.device)
-        self.rollout = PandaRollout(self.kin, costs, dts, acc * spec.safety.acceleration_fraction,
-                                    basis_radius=r.basis_radius, basis_damping=r.basis_damping)
+        bound = acc * spec.safety.acceleration_fraction
+        guide = None
+        if spec.approach_guide is not None:
+            goal_cost = next(c for c in costs if isinstance(c, GoalCost))
+            guide = ApproachGuide(spec.approach_guide, goal_cost, self.kin,
+                                  torch.tensor(dts, dtype=dtype, device=self.device), (-bound, bound),
+                                  r.basis_radius, r.basis_damping)
+        self.rollout = PandaRollout(self.kin, costs, dts, bound, basis_radius=r.basis_radius,
+                                    basis_damping=r.basis_damping, approach_guide=guide)
         self.mppi = MPPI(spec.mppi, self.rollout, device=self.device, dtype=dtype)
         self.safety = SafetyFilter(spec.safety, panda.config.limits, panda.q_lower, panda.q_upper)
         self.goal: np.ndarray | None = None

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import torch
 
+from cvmpc_ros.control.approach_guide import ApproachGuide
 from cvmpc_ros.control.costs.base import CostTerm
 from cvmpc_ros.control.trajectory import RolloutTrajectory
 from cvmpc_ros.robot.kinematics import TrayKinematics
@@ -56,6 +57,8 @@ class PandaRollout:
         acc_limit: (nq,) [rad/s^2] bounds the optimizer clamps actions to.
         basis_radius: [m] rho of :meth:`noise_basis`.
         basis_damping: [m] lambda of :meth:`noise_basis`'s damped pseudo-inverse.
+        approach_guide: where given, near the goal one of :meth:`guide_actions`' particles is its
+            approach (:mod:`cvmpc_ros.control.approach_guide`) instead of the longest stop.
     """
 
     def __init__(
@@ -66,6 +69,7 @@ class PandaRollout:
         acc_limit: torch.Tensor,
         basis_radius: float = 0.5,
         basis_damping: float = 0.05,
+        approach_guide: ApproachGuide | None = None,
     ):
         self.kin = kinematics
         self.costs = list(costs)
@@ -89,6 +93,7 @@ class PandaRollout:
         nxt = torch.cat([self.dt[1:], self.dt.new_zeros(1)])
         self._brake_time = self.dt[0] / 2.0 + torch.cumsum(self.dt, 0) - self.dt[0] + nxt / 2.0  # (H,) [s]
         self._knots = torch.arange(H, device=dev)
+        self.approach_guide = approach_guide
 
     def noise_basis(self, state: RolloutState) -> torch.Tensor:
         """(nq, nq) the sampling basis M at the start state: its first 6 columns are the damped
@@ -104,6 +109,18 @@ class PandaRollout:
         return torch.cat([pinv, null.unsqueeze(-1)], dim=1)
 
     def guide_actions(self, state: RolloutState, n: int) -> torch.Tensor:
+        """(n, H, nq) [rad/s^2] the guides: :meth:`stop_actions`, the last of them replaced by the
+        approach guide's particle where the rollout has one and the tray is within its radius."""
+        approach = None if self.approach_guide is None or n < 1 else self.approach_guide(
+            state.q.to(dtype=self.dt.dtype, device=self.dt.device),
+            state.dq.to(dtype=self.dt.dtype, device=self.dt.device),
+            None if state.ddq is None else state.ddq.to(dtype=self.dt.dtype, device=self.dt.device),
+            state.goal.to(dtype=self.dt.dtype, device=self.dt.device))
+        if approach is None:
+            return self.stop_actions(state, n)
+        return torch.cat([self.stop_actions(state, n - 1), approach])
+
+    def stop_actions(self, state: RolloutState, n: int) -> torch.Tensor:
         """(n, H, nq) [rad/s^2] braking sequences: guide k holds the acceleration -c_k on its first m_k
         knots and zero after, c_k chosen so that the rollout's integration (linear ramps between
         knots, from the start acceleration) is exactly at rest from knot m_k + 1 on; m_k is the

@@ -12,7 +12,10 @@ A controller file has these sections, each optional (an absent one takes its def
   ``friction_cone``, ``value_ensemble`` (every ``X | None`` field of :class:`ControllerSpec`). A
   term is on when its section is present, unless it says ``enabled: false``; a term that is on
   with all of its weights (the fields ``weight`` and ``*_weight``) 0 is an error, since it would
-  cost nothing.
+  cost nothing;
+* ``approach_guide``: on when present (like an optional term): near the goal one of the
+  optimizer's guide particles follows the goal cost's approach profile
+  (:mod:`cvmpc_ros.control.approach_guide`); it needs ``mppi.guide_particles`` >= 1.
 
 **Base files.** ``base: <file>`` makes the file extend another one: a bare name is
 ``config/controllers/<name>.yaml`` (a shipped controller, or ``_base``, the settings every shipped
@@ -38,6 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from cvmpc_ros.control.approach_guide import ApproachGuideConfig
 from cvmpc_ros.control.braking import BrakingConfig
 from cvmpc_ros.control.costs.friction_cone import FrictionConeCostConfig
 from cvmpc_ros.control.costs.goal import GoalCostConfig
@@ -97,6 +101,7 @@ class ControllerSpec:
     friction_model: FrictionModelConfig
     nominal: NominalObject
     value_ensemble: ValueEnsembleCostConfig | None = None  #: CV-MPC's conservative return
+    approach_guide: ApproachGuideConfig | None = None  #: the approach particle near the goal
     rolling: RollingConfig = dataclasses.field(default_factory=RollingConfig)  #: committed / planned knots
     braking: BrakingConfig = dataclasses.field(default_factory=BrakingConfig)  #: every message's stop
     source: Path | None = None
@@ -239,6 +244,10 @@ def _check_consistency(spec: ControllerSpec, path: Path) -> None:
     if spec.rolling.plan_periods >= mppi.horizon:
         raise ConfigError(f"must be in [0, horizon {mppi.horizon}), got {spec.rolling.plan_periods}", path=path,
                           field="rolling.plan_periods")
+    if spec.approach_guide is not None and mppi.guide_particles < 1:
+        raise ConfigError("must be >= 1 while the section approach_guide is on (the guide is one of them); "
+                          "add guide particles or turn it off (approach_guide: {enabled: false})", path=path,
+                          field="mppi.guide_particles")
     if spec.braking.max_duration < ro.dt:
         raise ConfigError(f"must be in [rollout.dt, 10] s, got {spec.braking.max_duration}", path=path,
                           field="braking.max_duration")

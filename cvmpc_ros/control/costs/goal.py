@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -82,6 +83,12 @@ class GoalCost:
         cfg = self.cfg
         s = torch.minimum(torch.sqrt(2.0 * cfg.approach_acceleration * d), d / cfg.approach_time_constant)
         return torch.clamp(s, max=cfg.approach_speed)
+
+    def speed_at(self, d: float) -> float:
+        """[m/s] :meth:`reference_speed` of one distance ``d`` [m], in plain floats (the approach guide's
+        per-step prediction; the same formula)."""
+        cfg = self.cfg
+        return min(math.sqrt(2.0 * cfg.approach_acceleration * d), d / cfg.approach_time_constant, cfg.approach_speed)
 
     def reference_velocity(self, to_goal: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
         """(..., 3) [m/s] along ``to_goal`` (..., 3) [m] (goal - p, the offset the distance cost
