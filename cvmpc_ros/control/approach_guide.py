@@ -25,14 +25,18 @@ particle, the guide wins only where the cost prefers it.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from cvmpc_ros.control.costs.goal import GoalCost
-from cvmpc_ros.robot.kinematics import TrayKinematics
 from cvmpc_ros.yamlio import ranged
+
+#: (q, dq, ddq), each (nq,) -> the tray state of one configuration: p, v, w (3,), R (3, 3), J (6, nq)
+#: [linear; angular], world-aligned (e.g. :meth:`~cvmpc_ros.robot.model.RobotModel.tray_state`)
+TrayStateFn = Callable[[np.ndarray, np.ndarray, np.ndarray], dict[str, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -51,19 +55,20 @@ class ApproachGuide:
     Args:
         cfg: the section ``approach_guide``.
         goal: the controller's goal cost (its approach profile, :meth:`GoalCost.speed_at`).
-        kinematics: the rollout's tray kinematics (the start's tray state and Jacobian).
+        tray_state: the start's tray state and Jacobian (:data:`TrayStateFn`; Pinocchio's, for one
+            state much cheaper than the batched recursion).
         dts: (H,) [s] the rollout's step lengths.
         action_bounds: (lo, hi), each (nq,) [rad/s^2] the rollout's action bounds.
         radius_rho: [m] rho weighting angular against linear motion (``rollout.basis_radius``).
         damping: [m] damping of the pseudo-inverse (``rollout.basis_damping``).
     """
 
-    def __init__(self, cfg: ApproachGuideConfig, goal: GoalCost, kinematics: TrayKinematics,
+    def __init__(self, cfg: ApproachGuideConfig, goal: GoalCost, tray_state: TrayStateFn,
                  dts: torch.Tensor, action_bounds: tuple[torch.Tensor, torch.Tensor],
                  radius_rho: float, damping: float):
         self.cfg = cfg
         self.goal = goal
-        self.kin = kinematics
+        self.tray_state = tray_state
         self.dts = dts.detach().cpu().numpy().astype(np.float64)  # (H,) [s]
         self.t = np.cumsum(self.dts)  # (H,) [s] the knots' times
         self.lo = action_bounds[0].detach().cpu().numpy().astype(np.float64)
@@ -79,17 +84,17 @@ class ApproachGuide:
                  ) -> torch.Tensor | None:
         """(1, H, nq) [rad/s^2] the guide from the start (q, dq, ddq) (nq,) towards ``goal`` (3,)
         [m], or None when the tray is farther than ``radius`` from it."""
-        a0_t = torch.zeros_like(dq) if ddq is None else ddq
-        tray, jac = self.kin.forward_with_jacobian(q, dq, a0_t)
-        p = tray.p.detach().cpu().numpy().astype(np.float64)
+        q0 = q.detach().cpu().numpy().astype(np.float64)
+        dq0 = dq.detach().cpu().numpy().astype(np.float64)
+        a_prev = np.zeros_like(dq0) if ddq is None else ddq.detach().cpu().numpy().astype(np.float64)
+        tray = self.tray_state(q0, dq0, a_prev)
+        p = np.array(tray["p"], dtype=np.float64)
         g = goal.detach().cpu().numpy().astype(np.float64)
         if float(np.linalg.norm(g - p)) > self.cfg.radius:
             return None
-        J = jac.detach().cpu().numpy().astype(np.float64)  # (6, nq)
-        dq0 = dq.detach().cpu().numpy().astype(np.float64)
-        a_prev = a0_t.detach().cpu().numpy().astype(np.float64)
-        n = tray.R.detach().cpu().numpy().astype(np.float64)[:, 2].copy()
-        xi = np.concatenate([tray.v.detach().cpu().numpy(), tray.w.detach().cpu().numpy()]).astype(np.float64)
+        J = np.asarray(tray["J"], dtype=np.float64)  # (6, nq)
+        n = np.array(tray["R"], dtype=np.float64)[:, 2]
+        xi = np.concatenate([tray["v"], tray["w"]]).astype(np.float64)
         jw = J * self.w[:, None]
         pinv = jw.T @ np.linalg.inv(jw @ jw.T + self.damp)  # (nq, 6)
         null0 = dq0 - pinv @ (jw @ dq0)  # the start's self-motion
@@ -107,8 +112,9 @@ class ApproachGuide:
             xi[3:] += dw * min(1.0, self.rate_ang[h] / (math.sqrt(dw @ dw) + 1e-12))
             dt = self.dts[h]
             p = p + xi[:3] * dt
-            n = n + np.cross(xi[3:], n) * dt
-            n /= np.linalg.norm(n)
+            w = xi[3:]
+            n = n + dt * np.array([w[1] * n[2] - w[2] * n[1], w[2] * n[0] - w[0] * n[2], w[0] * n[1] - w[1] * n[0]])
+            n /= math.sqrt(n @ n)
             dq_target = pinv @ (self.w * xi) + null0 * self.null_decay[h]
             # the knot acceleration of the step's mean slope to dq_target (the exact trapezoid inverse,
             # 2 (dq_target - dq) / dt - a_prev, rings at the knot rate from any start acceleration;

@@ -108,7 +108,7 @@ class WaiterController:
         guide = None
         if spec.approach_guide is not None:
             goal_cost = next(c for c in costs if isinstance(c, GoalCost))
-            guide = ApproachGuide(spec.approach_guide, goal_cost, self.kin,
+            guide = ApproachGuide(spec.approach_guide, goal_cost, panda.tray_state,
                                   torch.tensor(dts, dtype=dtype, device=self.device), (-bound, bound),
                                   r.basis_radius, r.basis_damping)
         self.rollout = PandaRollout(self.kin, costs, dts, bound, basis_radius=r.basis_radius,
