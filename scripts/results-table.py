@@ -114,13 +114,11 @@ def fr3() -> None:
 
 
 def mcnemar(b: int, c: int) -> float:
-    """Exact two-sided McNemar p-value of b : c discordant pairs."""
-    n = b + c
-    if n == 0:
-        return 1.0
-    k = min(b, c)
-    p = 2.0 * sum(math.comb(n, i) for i in range(k + 1)) / 2.0 ** n
-    return min(1.0, p)
+    """Exact two-sided McNemar p-value of b : c discordant pairs (the package's sign test)."""
+    sys.path.insert(0, str(root.parent))
+    from cvmpc_ros.evaluation.stats import sign_test_p
+
+    return sign_test_p(b, c)
 
 
 def pessimism() -> None:
