@@ -14,6 +14,13 @@ from cvmpc_ros.control.spec import load_controller_spec
 from cvmpc_ros.errors import ConfigError
 
 
+def _guided(tmp_path, panda, base="mpc-friction"):  # type: ignore[no-untyped-def]
+    """A shipped controller with the approach guide on (off in every shipped one)."""
+    f = tmp_path / f"{base}-guided.yaml"
+    f.write_text(f"base: {base}\napproach_guide: {{radius: 0.15, acceleration: 1.5}}\n")
+    return make_controller(str(f), "cube", panda=panda, dtype=torch.float64)
+
+
 def _start(panda, ctrl, dq=None):  # type: ignore[no-untyped-def]
     q0 = torch.tensor(panda.config.home_q("center"))
     dq0 = torch.zeros(7, dtype=torch.float64) if dq is None else dq
@@ -27,11 +34,11 @@ def _tray_along(ctrl, q0, dq0, acts):  # type: ignore[no-untyped-def]
     return ctrl.kin(q[0], dq[0], acts[0])
 
 
-def test_guide_follows_the_profile_towards_the_goal_within_its_acceleration(panda) -> None:  # type: ignore[no-untyped-def]
+def test_guide_follows_the_profile_towards_the_goal_within_its_acceleration(panda, tmp_path) -> None:  # type: ignore[no-untyped-def]
     """From rest 0.12 m from the goal (inside the 0.15 m radius): the guide's tray velocity points at
     the goal, grows by about ``acceleration`` x t (the start's Jacobian is near exact at the first knots),
     never exceeds the profile's speed at the start's distance, and the tray ends nearer the goal."""
-    ctrl = make_controller("mpc-friction", "cube", panda=panda, dtype=torch.float64)
+    ctrl = _guided(tmp_path, panda)
     guide = ctrl.rollout.approach_guide
     assert guide is not None and guide.cfg.radius == 0.15 and guide.cfg.acceleration == 1.5
     q0, dq0, tray0 = _start(panda, ctrl)
@@ -52,11 +59,11 @@ def test_guide_follows_the_profile_towards_the_goal_within_its_acceleration(pand
     assert d[-1] < 0.3 * float(offset.norm())
 
 
-def test_guide_levels_a_tilted_tray_and_ends_the_self_motion(panda) -> None:  # type: ignore[no-untyped-def]
+def test_guide_levels_a_tilted_tray_and_ends_the_self_motion(panda, tmp_path) -> None:  # type: ignore[no-untyped-def]
     """At the goal with the tray tilted (the start rotated about a wrist joint), the guide turns the
     normal up: the tilt falls along the rollout; and a start moving only in the arm's self-motion
     (null space of the tray Jacobian) slows as exp(-t / self_motion_time_constant)."""
-    ctrl = make_controller("mpc-friction", "cube", panda=panda, dtype=torch.float64)
+    ctrl = _guided(tmp_path, panda)
     guide = ctrl.rollout.approach_guide
     assert guide is not None
     q0 = torch.tensor(panda.config.home_q("center"))
@@ -86,8 +93,8 @@ def test_guide_levels_a_tilted_tray_and_ends_the_self_motion(panda) -> None:  # 
         assert 0.9 * decay[h] <= speed[h] <= 1.1 * decay[h - 2], h
 
 
-def test_guide_is_proposed_only_within_its_radius_in_place_of_the_longest_stop(panda) -> None:  # type: ignore[no-untyped-def]
-    ctrl = make_controller("mpc-friction", "cube", panda=panda, dtype=torch.float64)
+def test_guide_is_proposed_only_within_its_radius_in_place_of_the_longest_stop(panda, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    ctrl = _guided(tmp_path, panda)
     ro = ctrl.rollout
     q0, dq0, tray0 = _start(panda, ctrl, dq=torch.linspace(-0.1, 0.1, 7, dtype=torch.float64))
     far = RolloutState(q=q0, dq=dq0, goal=tray0.p + torch.tensor([0.0, 0.0, -0.2], dtype=torch.float64))
@@ -102,8 +109,8 @@ def test_guide_is_proposed_only_within_its_radius_in_place_of_the_longest_stop(p
     assert bool(((g >= lo) & (g <= hi)).all())
 
 
-def test_speed_at_is_the_reference_speed(panda) -> None:  # type: ignore[no-untyped-def]
-    guide = make_controller("mpc-goal", "cube", panda=panda, dtype=torch.float64).rollout.approach_guide
+def test_speed_at_is_the_reference_speed(panda, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    guide = _guided(tmp_path, panda, "mpc-goal").rollout.approach_guide
     assert guide is not None
     goal = guide.goal
     d = np.linspace(0.0, 0.6, 61)
@@ -116,9 +123,9 @@ def test_approach_guide_section_is_checked(tmp_path) -> None:  # type: ignore[no
     f.write_text("base: mpc-goal\napproach_guide: {radius: 0}\n")
     with pytest.raises(ConfigError, match=r"approach_guide\.radius.*g\.yaml"):
         load_controller_spec(f)
-    f.write_text("base: mpc-goal\nmppi: {guide_particles: 0}\n")
+    f.write_text("base: mpc-goal\nmppi: {guide_particles: 0}\napproach_guide: {}\n")
     with pytest.raises(ConfigError, match=r"approach_guide.*mppi\.guide_particles.*g\.yaml"):
         load_controller_spec(f)
-    f.write_text("base: mpc-goal\nmppi: {guide_particles: 0}\napproach_guide: {enabled: false}\n")
+    f.write_text("base: mpc-goal\nmppi: {guide_particles: 0}\n")
     spec = load_controller_spec(f)
     assert spec.approach_guide is None and spec.mppi.guide_particles == 0

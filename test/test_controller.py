@@ -144,10 +144,8 @@ def test_every_shipped_controller_builds_its_cost_terms(panda) -> None:  # type:
         mp = ctrl.spec.mppi
         assert (mp.shaped_noise, mp.iterations, mp.guide_particles) == (False, 2, 4), n
         assert ctrl.spec.goal.approach_radius == (0.2 if n in ("mpc-friction", "mpc-biased") else 0.5), n
-        # and near the goal one of the guides follows the approach profile (0.15 m, 1.5 m/s^2)
-        ag = ctrl.spec.approach_guide
-        assert ag is not None and (ag.radius, ag.acceleration) == (0.15, 1.5), n
-        assert ctrl.rollout.approach_guide is not None, n
+        # the approach guide is off in every one (docs/agile-motion.md, session 8)
+        assert ctrl.spec.approach_guide is None and ctrl.rollout.approach_guide is None, n
     assert load_controller_spec("cvmpc").orientation.tilt_limit == 14.0  # type: ignore[union-attr]
     assert load_controller_spec("mpc-biased").nominal.mu == 0.6
     assert load_controller_spec("mpc-friction").nominal.mu is None

@@ -109,8 +109,13 @@ class ControllerNode(Node):  # type: ignore[misc]
 
     def take_joint_state(self) -> None:
         """Real time: hand the newest joint state (if one came since the last tick) to the loop."""
-        with self._js.handle:
-            got = self._js.handle.take_message(self._js.msg_type, self._js.raw)
+        try:
+            with self._js.handle:
+                got = self._js.handle.take_message(self._js.msg_type, self._js.raw)
+        except Exception:  # at Ctrl-C the subscription's handle goes while a tick is in flight
+            if self.context.ok():
+                raise
+            return
         if got is not None:
             self.on_joint_state(got[0])
 
