@@ -327,7 +327,8 @@ def test_plots_heatmap_bars_and_lines(tmp_path: Path) -> None:
     assert grid[0, 0] == pytest.approx(10.0) and grid[0, 1] == pytest.approx(25.0)
     assert grid[1, 0] == pytest.approx(55.0) and math.isnan(grid[1, 1])
     heat = matplotlib.image.imread(plot_sweep(["members", "lam"], two, tmp_path / "h.png", "K x lambda"))
-    names = [({"controller": c}, st(k, 60), "") for c, k in (("cvmpc", 57), ("mpc-biased", 30), ("mpc-goal", 3))]
+    # 60/60 too: the Wilson interval's upper end rounds to just below the rate (a negative bar error)
+    names = [({"controller": c}, st(k, 60), "") for c, k in (("cvmpc", 60), ("mpc-biased", 30), ("mpc-goal", 3))]
     bars = matplotlib.image.imread(plot_sweep(["controller"], names, tmp_path / "b.png", "baselines"))
     over_lam = [({"lam": x}, st(k, 20), "") for x, k in ((20.0, 19), (1.0, 4))]
     lines = matplotlib.image.imread(plot_sweep(["lam"], over_lam, tmp_path / "l.png", "lambda"))

@@ -69,7 +69,7 @@ def plot_sweep(keys: Sequence[str], cells: Sequence[tuple[Mapping[str, Any], Map
         rate = np.array([100.0 * s["rate"] for _, s, _ in cells])
         lo = np.array([100.0 * s["ci95"][0] for _, s, _ in cells])
         hi = np.array([100.0 * s["ci95"][1] for _, s, _ in cells])
-        err = np.vstack([rate - lo, hi - rate])
+        err = np.clip(np.vstack([rate - lo, hi - rate]), 0.0, None)  # 100 %: hi - rate may round below 0
         fig, ax = plt.subplots(figsize=(max(5.0, 0.9 * len(cells) + 2), 4))
         if len(keys) == 1 and all(_is_number(x) for x in xs):
             order = np.argsort(np.asarray(xs, dtype=float))
