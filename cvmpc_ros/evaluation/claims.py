@@ -81,7 +81,7 @@ class Ref:
         return all(k in values and values[k] in vs for k, vs in self.values.items())
 
     def label(self) -> str:
-        parts = [f"{k}={_val(vs[0])}" if len(vs) == 1 else f"{k} ∈ {{{', '.join(_val(v) for v in vs)}}}"
+        parts = [f"{k}={value_label(vs[0])}" if len(vs) == 1 else f"{k} ∈ {{{', '.join(value_label(v) for v in vs)}}}"
                  for k, vs in self.values.items()]
         text = ", ".join(parts) or f"all {len(self.expected)} cells"
         return f"{self.study}: {text}" if self.study else text
@@ -349,7 +349,7 @@ def _groups(ref: Ref, study: str, results: Mapping[str, Mapping[str, Any]], each
     groups: dict[tuple[Any, ...], list[Mapping[str, Any]]] = {}
     for _, c in cs:
         groups.setdefault(tuple(sorted((k, _key(v)) for k, v in c["values"].items())), []).append(c)
-    return [_Group(", ".join(f"{k}={_val(g[0]['values'][k])}" for k in varying) or ref.label(), tuple(g))
+    return [_Group(", ".join(f"{k}={value_label(g[0]['values'][k])}" for k in varying) or ref.label(), tuple(g))
             for g in groups.values()]
 
 
@@ -430,7 +430,7 @@ def short_labels(refs: Sequence[Ref]) -> list[str]:
     keys = [k for k in dict.fromkeys(k for r in refs for k in r.values) if len({r.values.get(k) for r in refs}) > 1]
     if not keys or any(r.study for r in refs):
         return [r.label() for r in refs]
-    return [", ".join(f"{k}={'/'.join(_val(v) for v in r.values[k])}" if k in r.values else f"any {k}"
+    return [", ".join(f"{k}={'/'.join(value_label(v) for v in r.values[k])}" if k in r.values else f"any {k}"
                       for k in keys) for r in refs]
 
 
@@ -455,13 +455,14 @@ def describe(check: Check) -> str:
     if check.kind == "order":
         refs = check.refs
         same = [k for k, v in refs[0].values.items() if all(r.values.get(k) == v for r in refs) and len(v) == 1]
-        common = f" (each {', '.join(f'{k}={_val(refs[0].values[k][0])}' for k in same)})" if same else ""
+        common = f" (each {', '.join(f'{k}={value_label(refs[0].values[k][0])}' for k in same)})" if same else ""
         return f"{m}{common}: " + " > ".join(short_labels(refs))
     among, at = check.refs
     return f"highest success of {among.label()} at {at.label()}"
 
 
-def _val(v: Any) -> str:
+def value_label(v: Any) -> str:
+    """A grid value as the report writes it: floats by %g, object/controller files by their stem."""
     if isinstance(v, float):
         return f"{v:g}"
     if isinstance(v, str) and ("/" in v or v.endswith((".yaml", ".yml"))):

@@ -34,7 +34,16 @@ from pathlib import Path
 from typing import Any
 
 from cvmpc_ros.errors import ConfigError, InputError, NotFoundError
-from cvmpc_ros.evaluation.claims import NOT_REPRODUCED, NOT_RUN, REPRODUCED, Claim, describe, evaluate, parse_claims
+from cvmpc_ros.evaluation.claims import (
+    NOT_REPRODUCED,
+    NOT_RUN,
+    REPRODUCED,
+    Claim,
+    describe,
+    evaluate,
+    parse_claims,
+    value_label,
+)
 from cvmpc_ros.evaluation.metrics import EpisodeResult
 from cvmpc_ros.evaluation.sweep import (
     SweepSpec,
@@ -327,12 +336,6 @@ def _num(m: Mapping[str, float], digits: int = 2) -> str:
     return "–" if mean != mean else f"{mean:.{digits}f} ± {sem:.{digits}f}"
 
 
-def _val(v: Any) -> str:
-    if isinstance(v, float):
-        return f"{v:g}"
-    if isinstance(v, str) and ("/" in v or v.endswith((".yaml", ".yml"))):
-        return Path(v).stem
-    return str(v)
 
 
 def _md(s: str) -> str:
@@ -350,7 +353,7 @@ def _paper_of(claim: Claim, study: Study) -> str:
         for sweep, values in r.expected if r.study is None else ():
             p = by_name.get((sweep, cell_name(dict(values))))
             if p is not None:
-                label = ", ".join(f"{k}={_val(v)}" for k, v in values if len(r.values.get(k, ())) != 1) \
+                label = ", ".join(f"{k}={value_label(v)}" for k, v in values if len(r.values.get(k, ())) != 1) \
                     or r.label()
                 num = f"{p.success:.1f} %" if p.success is not None else ""
                 text = f"{label}: " + " ".join(x for x in (num, p.text) if x)
@@ -411,7 +414,7 @@ def study_markdown(d: Mapping[str, Any], claims: Sequence[str] = ()) -> list[str
             lo, hi = c["ci95"]
             fails = ", ".join(f"{k} {v}" for k, v in sorted(c.get("failures", {}).items())) or "–"
             t = c["time_median_s"]
-            row = [*(_val(c["values"][k]) for k in keys), str(c["n"]),
+            row = [*(value_label(c["values"][k]) for k in keys), str(c["n"]),
                    f"{_pct(c['rate'])} [{_pct(lo)}, {_pct(hi)}]", "–" if t != t else f"{t:.2f}",
                    _num(c["alpha_max_deg"], 1), _num(c["v_max"]), fails]
             if has_paper:
@@ -425,13 +428,13 @@ def study_markdown(d: Mapping[str, Any], claims: Sequence[str] = ()) -> list[str
         lines += [f"Paired on the same goals (exact McNemar, two-sided), `{d['paired']}`:", "",
                   "| sweep | other keys | A | B | A % | B % | A only : B only | p |", "|" + "---|" * 8]
         for c in comps:
-            others = ", ".join(f"{k}={_val(v)}" for k, v in c["others"].items()) or "–"
+            others = ", ".join(f"{k}={value_label(v)}" for k, v in c["others"].items()) or "–"
             if "skipped" in c:
-                lines.append(f"| {c['sweep']} | {others} | {_val(c['a_value'])} | {_val(c['b_value'])} "
+                lines.append(f"| {c['sweep']} | {others} | {value_label(c['a_value'])} | {value_label(c['b_value'])} "
                              f"| | | {c['skipped']} | |")
                 continue
             n = c["n"]
-            lines.append(f"| {c['sweep']} | {others} | {_val(c['a_value'])} | {_val(c['b_value'])} "
+            lines.append(f"| {c['sweep']} | {others} | {value_label(c['a_value'])} | {value_label(c['b_value'])} "
                          f"| {100 * c['successes_a'] / n:.1f} | {100 * c['successes_b'] / n:.1f} "
                          f"| {c['only_a']} : {c['only_b']} | {c['p_value']:.3g} |")
         lines.append("")
