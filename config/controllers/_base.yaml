@@ -18,8 +18,8 @@ mppi:
   iterations: 2             # two MPPI iterations per period: the final settle (docs/agile-motion.md)
   guide_particles: 4        # braking sequences proposed by the rollout: the stop the Gaussian rarely draws (docs/agile-motion.md)
 # (the approach guide -- section approach_guide, cvmpc_ros/control/approach_guide.py -- is not on: it
-# shortened the 60-goal runs by a quarter but led CV-MPC into traps in goal sequences and the
-# demonstrator into a near-table halt; docs/agile-motion.md, session 8)
+# shortened the 60-goal runs by a quarter but led CV-MPC into traps in goal sequences and mpc-goal
+# into a second near-table halt in the motion-bounds test; docs/agile-motion.md, session 8)
 rollout: {dt: 0.02, n_uniform: 10, dt_max: 0.1}
 # the goal: distance, a level tray at rest near it, and the approach profile (cvmpc_ros/control/costs/goal.py):
 # v_ref = min(0.7 m/s, sqrt(2 * 1.5 m/s^2 * d), d / 0.15 s) toward the goal, its error priced pseudo-Huber
