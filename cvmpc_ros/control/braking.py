@@ -148,13 +148,9 @@ class BrakingTail:
         # (those of hermite_stop), the limits with their rounding allowance
         self._dur = np.asarray(self.ladder, dtype=np.float64)[:, None, None] * self.period  # (C, 1, 1)
         self._dur2 = self._dur ** 2
-        fine = np.linspace(0.0, 1.0, 41)[None, :, None]
-        ends = np.array([0.0, 1.0])[None, :, None]
-        f2, f3, f4 = fine ** 2, fine ** 3, fine ** 4
-        self._fa = (6 * f2 - 6 * fine, 3 * f2 - 4 * fine + 1)
-        self._fj = (12 * ends - 6, 6 * ends - 4)
-        self._fv = (2 * f3 - 3 * f2 + 1, f3 - 2 * f2 + fine)
-        self._fq = (f4 / 2 - f3 + fine, f4 / 4 - 2 * f3 / 3 + f2 / 2)
+        fine = tuple(b[None] for b in _hermite_basis(np.linspace(0.0, 1.0, 41)))  # each (1, 41, 1)
+        ends = tuple(b[None] for b in _hermite_basis(np.array([0.0, 1.0])))  # each (1, 2, 1)
+        self._fv, self._fa, self._fq, self._fj = fine[0:2], fine[2:4], fine[4:6], ends[6:8]
         self._a_tol, self._j_tol = self.a_lim + 1e-9, self.j_lim + 1e-9
         self._a_full_tol, self._j_full_tol = self.a_full + 1e-9, self.j_full + 1e-9
         #: per duration n [periods]: the basis of its knots and mid-knots (s = i / 2n), of its knots (s = i / n)
