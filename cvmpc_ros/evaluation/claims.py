@@ -43,7 +43,7 @@ from typing import Any
 
 from cvmpc_ros.errors import ConfigError
 from cvmpc_ros.evaluation.stats import mcnemar_exact, wilson_interval
-from cvmpc_ros.evaluation.sweep import SweepSpec
+from cvmpc_ros.evaluation.sweep import SweepSpec, value_label
 
 #: a metric's name -> (its words, its unit); ``success`` is the rate, the others are the cell's
 #: mean over its successful episodes (``time_median_s``: their median)
@@ -459,12 +459,3 @@ def describe(check: Check) -> str:
         return f"{m}{common}: " + " > ".join(short_labels(refs))
     among, at = check.refs
     return f"highest success of {among.label()} at {at.label()}"
-
-
-def value_label(v: Any) -> str:
-    """A grid value as the report writes it: floats by %g, object/controller files by their stem."""
-    if isinstance(v, float):
-        return f"{v:g}"
-    if isinstance(v, str) and ("/" in v or v.endswith((".yaml", ".yml"))):
-        return Path(v).stem
-    return str(v)

@@ -42,7 +42,6 @@ from cvmpc_ros.evaluation.claims import (
     describe,
     evaluate,
     parse_claims,
-    value_label,
 )
 from cvmpc_ros.evaluation.metrics import EpisodeResult
 from cvmpc_ros.evaluation.sweep import (
@@ -53,6 +52,7 @@ from cvmpc_ros.evaluation.sweep import (
     load_sweep_spec,
     run_sweep,
     summary_table,
+    value_label,
     write_json_atomic,
 )
 from cvmpc_ros.yamlio import load_yaml

@@ -294,14 +294,17 @@ def load_sweep_spec(path: str | Path, data: Mapping[str, Any] | None = None) -> 
     return spec
 
 
-def _value_text(v: Any) -> str:
+def value_label(v: Any) -> str:
+    """A grid value as reports and plots write it: floats by %g, object/controller files by their stem."""
     if isinstance(v, float):
-        t = f"{v:g}"
-    elif isinstance(v, str) and (v.endswith((".yaml", ".yml")) or "/" in v):
-        t = Path(v).stem
-    else:
-        t = str(v)
-    return re.sub(r"[^A-Za-z0-9._+-]+", "-", t).strip("-") or "-"
+        return f"{v:g}"
+    if isinstance(v, str) and (v.endswith((".yaml", ".yml")) or "/" in v):
+        return Path(v).stem
+    return str(v)
+
+
+def _value_text(v: Any) -> str:
+    return re.sub(r"[^A-Za-z0-9._+-]+", "-", value_label(v)).strip("-") or "-"
 
 
 def cell_name(values: Mapping[str, Any]) -> str:

@@ -9,17 +9,11 @@ from typing import Any
 
 import numpy as np
 
+from cvmpc_ros.evaluation.sweep import value_label
+
 
 def _is_number(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
-
-
-def _label(v: Any) -> str:
-    if isinstance(v, float):
-        return f"{v:g}"
-    if isinstance(v, str) and ("/" in v or v.endswith((".yaml", ".yml"))):
-        return Path(v).stem
-    return str(v)
 
 
 def heatmap_grid(keys: Sequence[str], cells: Sequence[tuple[Mapping[str, Any], Mapping[str, Any], str]]
@@ -54,15 +48,15 @@ def plot_sweep(keys: Sequence[str], cells: Sequence[tuple[Mapping[str, Any], Map
                 if np.isfinite(grid[r, c]):
                     ax.text(c, r, f"{grid[r, c]:.0f}", ha="center", va="center",
                             color="white" if grid[r, c] < 60 else "black")
-        ax.set_xticks(range(len(cols)), [_label(c) for c in cols])
-        ax.set_yticks(range(len(rows)), [_label(r) for r in rows])
+        ax.set_xticks(range(len(cols)), [value_label(c) for c in cols])
+        ax.set_yticks(range(len(rows)), [value_label(r) for r in rows])
         ax.set_xlabel(keys[1])
         ax.set_ylabel(keys[0])
         fig.colorbar(im, ax=ax, label="success [%]")
     else:
         if len(keys) == 1:
             xs = [v[keys[0]] for v, _, _ in cells]
-            labels = [_label(x) for x in xs]
+            labels = [value_label(x) for x in xs]
             xlabel = keys[0]
         else:
             xs, labels, xlabel = [n for _, _, n in cells], [n for _, _, n in cells], "cell"
