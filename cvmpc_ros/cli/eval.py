@@ -26,7 +26,10 @@ def register(sub: Any) -> None:
             "simulated object's true mu): median and 95th percentile of the time, median time / "
             "t_min, median and max peak speed, over the successful episodes. A line per episode as "
             "it finishes. An episode succeeds when the tray is within 2 cm of the goal with "
-            "||[v; w]|| < 0.02 and the object slipped < 2 cm (and did not tip or fall)."
+            "||[v; w]|| < 0.02 and the object slipped < 2 cm (and did not tip or fall). With "
+            "--sequence M the goals come in sequences of M, one after another from one reset (each goal "
+            "judged as an episode, its slip and t_min from where the object and the tray were at the "
+            "goal's start)."
         ),
     )
     p.add_argument("--controller", required=True, help="name in config/controllers/ or a YAML path")
@@ -50,7 +53,15 @@ def register(sub: Any) -> None:
                    help="run the controller loop without the controller node's motion bounds (default: with "
                         "them, as the ROS controller runs: every sent knot in the workspace box + 3 cm and "
                         "above the table, the braking tail kept within them)")
-    p.add_argument("--workers", type=int, default=1, help="processes to spread episodes over")
+    p.add_argument("--sequence", type=int, default=None, metavar="M",
+                   help="goal sequences instead of episodes: the --episodes goals as ceil(episodes / M) "
+                        "sequences of M goals (M >= 2; the last one shorter where M does not divide), each "
+                        "after one reset, every goal from wherever the previous one ended, with --time-limit "
+                        "per goal. Sequence k (0, 1, ...) has the seed --seed * 100003 + k: its goals "
+                        "(each at least the box's min_distance from the one before, the first from the "
+                        "start) and its MPC noise. Metrics over all goals; the JSON's episodes gain "
+                        "'sequence' (k) and 'index' (the goal's position in it). Default: off (episodes)")
+    p.add_argument("--workers", type=int, default=1, help="processes to spread episodes (or sequences) over")
     p.add_argument("--device", default="cpu", help="torch device for the MPC (cpu, cuda)")
     add_robot_argument(p)
     p.add_argument("--json", type=Path, default=None, help="write the summary and episodes here")
@@ -68,11 +79,13 @@ def _num(x: float, digits: int = 2) -> str:
     return "-" if math.isnan(x) else f"{x:.{digits}f}"
 
 
-def episode_line(i: int, r: Any) -> str:
-    """One finished episode (an :class:`~cvmpc_ros.evaluation.metrics.EpisodeResult`) as a line."""
+def episode_line(i: int, r: Any, label: str | None = None) -> str:
+    """One finished episode (an :class:`~cvmpc_ros.evaluation.metrics.EpisodeResult`) as a line
+    (``label``: what it starts with instead of 'episode  i')."""
     outcome = "ok" if r.success else (r.failure or "failed")
     t = f"{r.time_s:.2f} s" if r.reached else f"- (limit {r.time_s:g} s)"
-    return (f"episode {i:3d}: {outcome:<7} time {t}, t_min {_num(r.t_min_s)} s, ratio {_num(r.time_ratio)}, "
+    head = f"episode {i:3d}" if label is None else label
+    return (f"{head}: {outcome:<7} time {t}, t_min {_num(r.t_min_s)} s, ratio {_num(r.time_ratio)}, "
             f"tilt {r.alpha_max_deg:.1f} deg, |v|max {r.v_max:.2f} m/s, slip {r.slip_m * 1e3:.1f} mm")
 
 
@@ -81,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
 
     from cvmpc_ros.control.factory import make_controller
     from cvmpc_ros.errors import InputError
-    from cvmpc_ros.evaluation.runner import EvalConfig, evaluate
+    from cvmpc_ros.evaluation.runner import SEQUENCE_SEED_STRIDE, EvalConfig, evaluate, evaluate_sequences
     from cvmpc_ros.objects import load_object
 
     if args.episodes < 1:
@@ -90,6 +103,14 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--time-limit must be > 0")
     if args.workers < 1:
         raise InputError("--workers must be >= 1")
+    m = args.sequence
+    if m is not None:
+        if m < 2:
+            raise InputError(f"--sequence must be >= 2 (goals per sequence), not {m}")
+        if args.seed < 0:
+            raise InputError(f"--seed must be >= 0 with --sequence, not {args.seed}")
+        if math.ceil(args.episodes / m) > SEQUENCE_SEED_STRIDE:
+            raise InputError(f"--episodes / --sequence must be at most {SEQUENCE_SEED_STRIDE} sequences")
     # Fail fast on a bad name/object/config, before any worker starts.
     obj = load_object(args.object)
     make_controller(args.controller, obj, mu=args.mu, model=args.model, lam=args.lam, members=args.members,
@@ -102,31 +123,37 @@ def run(args: argparse.Namespace) -> int:
     bar = tqdm(total=args.episodes, desc=f"eval {args.controller}", unit="ep", file=sys.stderr)
     n_ok = 0
 
-    def progress(i: int, r: Any) -> None:
+    def progress(i: int, r: Any, label: str | None = None) -> None:
         nonlocal n_ok
         n_ok += int(r.success)
-        bar.write(episode_line(i, r), file=sys.stdout)
+        bar.write(episode_line(i, r, label), file=sys.stdout)
         bar.update(1)
         bar.set_postfix(success=f"{n_ok}/{bar.n}")
 
-    summary, episodes = evaluate(cfg, progress)
+    if m is None:
+        summary, episodes = evaluate(cfg, progress)
+    else:
+        summary, episodes = evaluate_sequences(
+            cfg, m, lambda k, j, r: progress(k * m + j, r, f"sequence {k:3d} goal {j:2d}"))
     bar.close()
-    m = summary["metrics"]
+    mt = summary["metrics"]
     rate = summary["success_rate"]
     q = summary["distribution"]
-    assert isinstance(m, dict) and isinstance(rate, float) and isinstance(q, dict)
+    assert isinstance(mt, dict) and isinstance(rate, float) and isinstance(q, dict)
     rows = [
         ("controller", str(args.controller)), ("robot", str(args.robot)), ("object", f"{obj.name} (mu {obj.mu})"),
-        ("episodes", f"{len(episodes)} (seed {args.seed}, start {args.start})"),
+        ("episodes", f"{len(episodes)} (seed {args.seed}, start {args.start})" if m is None else
+         f"{len(episodes)} goals in sequences of {m} ({math.ceil(len(episodes) / m)}; seed {args.seed}, "
+         f"start {args.start})"),
         ("success", f"{100 * rate:.1f} %  failures: {summary['failures'] or '-'}"),
-        ("alpha_max [deg]", _fmt(m["alpha_max_deg"])), ("||v||_max [m/s]", _fmt(m["v_max"])),
-        ("||w||_max [rad/s]", _fmt(m["omega_max"])), ("time to goal [s]", _fmt(m["time_s"])),
+        ("alpha_max [deg]", _fmt(mt["alpha_max_deg"])), ("||v||_max [m/s]", _fmt(mt["v_max"])),
+        ("||w||_max [rad/s]", _fmt(mt["omega_max"])), ("time to goal [s]", _fmt(mt["time_s"])),
         ("time median / p95 [s]", f"{_num(q['time_s_median'])} / {_num(q['time_s_p95'])}"),
         ("time / t_min median", f"{_num(q['time_ratio_median'])}  (p95 {_num(q['time_ratio_p95'])}, "
                                 f"t_min median {_num(q['t_min_s_median'])} s)"),
         ("peak ||v|| median / max", f"{_num(q['v_max_median'])} / {_num(q['v_max_max'])} m/s"),
-        ("slip (all) [mm]", _fmt({k: v * 1e3 for k, v in m["slip_m"].items()}, 1)),
-        ("MPC step [ms]", _fmt(m["step_ms"], 1)),
+        ("slip (all) [mm]", _fmt({k: v * 1e3 for k, v in mt["slip_m"].items()}, 1)),
+        ("MPC step [ms]", _fmt(mt["step_ms"], 1)),
     ]
     w = max(len(k) for k, _ in rows)
     for k, v in rows:

@@ -1,12 +1,20 @@
-"""``cvmpc eval``'s engine: goals from a seed, episodes over worker processes, a summary."""
+"""``cvmpc eval``'s engine: goals from a seed, episodes over worker processes, a summary.
+
+Two modes: episodes (each goal from the start configuration after a reset: :func:`evaluate`) and
+goal sequences (``cvmpc eval --sequence M``: :func:`evaluate_sequences`), goals one after another
+from one reset, each from wherever the previous one ended
+(:func:`~cvmpc_ros.evaluation.sequence.run_goal_sequence`), to find the states a controller gets
+trapped in that never occur from the start configuration. Both run on the same workers."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Callable, Iterator
+import threading
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -94,7 +102,9 @@ def summary_distribution(summary: dict[str, Any]) -> dict[str, float]:
 _WORKER: dict[str, object] = {}
 
 
-def _init_worker(cfg: EvalConfig, threads: int) -> None:
+def _init_worker(cfg: EvalConfig, threads: int, report: Any = None) -> None:
+    """Build this process's controller, simulator, object and motion bounds for ``cfg``;
+    ``report``: a queue the worker puts its progress on (goal sequences), or None."""
     import torch
 
     from cvmpc_ros.control.factory import make_controller
@@ -111,6 +121,7 @@ def _init_worker(cfg: EvalConfig, threads: int) -> None:
     _WORKER["sim"] = Simulator(obj, robot=robot.config, tracking=cfg.tracking)
     _WORKER["bounds"] = node_bounds(robot) if cfg.motion_bounds else None
     _WORKER["cfg"] = cfg
+    _WORKER["report"] = report
 
 
 def _run_one(args: tuple[int, list[float]]) -> tuple[int, EpisodeResult]:
@@ -142,17 +153,26 @@ def tracking_mode(cfg: EvalConfig) -> str:
     return load_tracking_config().mode
 
 
+_J = TypeVar("_J")
+_R = TypeVar("_R")
+
+
+def _on_workers(cfg: EvalConfig, fn: Callable[[_J], _R], jobs: Iterable[_J], report: Any = None) -> Iterator[_R]:
+    """``fn`` of each job, in job order, on ``cfg.workers`` processes (1: this one), each set up by
+    :func:`_init_worker` (``report``: its progress queue)."""
+    if cfg.workers <= 1:
+        _init_worker(cfg, threads=1, report=report)  # small batches: one thread is fastest (cvmpc bench)
+        for job in jobs:
+            yield fn(job)
+        return
+    with ProcessPoolExecutor(cfg.workers, initializer=_init_worker, initargs=(cfg, 1, report)) as pool:
+        yield from pool.map(fn, jobs)
+
+
 def iter_episodes(cfg: EvalConfig) -> Iterator[tuple[int, EpisodeResult]]:
     """Yield (index, result) as episodes finish (any order with several workers)."""
     goals = [g.tolist() for g in episode_goals(cfg)]
-    jobs = list(enumerate(goals))
-    if cfg.workers <= 1:
-        _init_worker(cfg, threads=1)  # small batches: one thread is fastest (cvmpc bench)
-        for job in jobs:
-            yield _run_one(job)
-        return
-    with ProcessPoolExecutor(cfg.workers, initializer=_init_worker, initargs=(cfg, 1)) as pool:
-        yield from pool.map(_run_one, jobs)
+    yield from _on_workers(cfg, _run_one, list(enumerate(goals)))
 
 
 def evaluate(cfg: EvalConfig, progress: Callable[[int, EpisodeResult], None] | None = None
@@ -167,15 +187,130 @@ def evaluate(cfg: EvalConfig, progress: Callable[[int, EpisodeResult], None] | N
     return eval_summary(cfg, episodes), episodes
 
 
-def eval_summary(cfg: EvalConfig, episodes: list[EpisodeResult]) -> dict[str, object]:
+def eval_summary(cfg: EvalConfig, episodes: list[EpisodeResult], *, sequence_length: int | None = None
+                 ) -> dict[str, object]:
     """The JSON of ``cvmpc eval --json``: the settings, :func:`summarize` of ``episodes`` (in
-    episode order) and every episode."""
+    episode order) and every episode.
+
+    ``sequence_length`` M (``cvmpc eval --sequence M``): ``episodes`` are the goals of the
+    sequences of :func:`sequence_jobs`, in order; the settings gain ``sequence_length`` and each
+    episode its ``sequence`` (k) and ``index`` (its position in sequence k)."""
     summary: dict[str, object] = {
         "controller": cfg.controller, "object": cfg.object, "seed": cfg.seed, "start": cfg.start,
         "mu_nominal": cfg.mu, "time_limit_s": cfg.time_limit, "model": cfg.model, "lam": cfg.lam,
         "members": cfg.members, "weight": cfg.weight, "tracking": tracking_mode(cfg), "robot": cfg.robot,
         "motion_bounds": cfg.motion_bounds,
     }
+    if sequence_length is not None:
+        summary["sequence_length"] = sequence_length
     summary.update(summarize(episodes))
-    summary["episodes"] = [e.to_json() for e in episodes]
+    records = [e.to_json() for e in episodes]
+    if sequence_length is not None:
+        for n, rec in enumerate(records):  # every sequence but the last has M goals
+            rec["sequence"], rec["index"] = divmod(n, sequence_length)
+    summary["episodes"] = records
     return summary
+
+
+# --- goal sequences (cvmpc eval --sequence M) ----------------------------------------------------
+
+#: the seeds of goal sequence k are ``seed * SEQUENCE_SEED_STRIDE + k`` (as episode i's MPC noise
+#: seed is ``seed * 100_003 + i``): distinct for every (seed >= 0, k < SEQUENCE_SEED_STRIDE)
+SEQUENCE_SEED_STRIDE = 100_003
+
+
+def sequence_seed(seed: int, k: int) -> int:
+    """The seed of goal sequence ``k`` of ``cvmpc eval --seed SEED --sequence M``:
+    ``seed * 100_003 + k``. It draws the sequence's goals
+    (:func:`~cvmpc_ros.evaluation.sequence.sequence_goals`) and seeds the MPC noise at each of its
+    goals (as ``run_episode``'s seed does)."""
+    if seed < 0 or not 0 <= k < SEQUENCE_SEED_STRIDE:
+        raise ValueError(f"sequence_seed: seed {seed} must be >= 0 and k {k} in [0, {SEQUENCE_SEED_STRIDE})")
+    return seed * SEQUENCE_SEED_STRIDE + k
+
+
+def sequence_jobs(cfg: EvalConfig, length: int) -> list[tuple[int, int, list[list[float]]]]:
+    """The goal sequences of ``cfg.episodes`` goals in sequences of ``length``: ceil(episodes /
+    length) of them, the last shorter where ``length`` does not divide ``cfg.episodes``; sequence
+    k as (k, its :func:`sequence_seed`, its goals: ``sequence_goals(n_k, seed_k)`` from
+    ``cfg.start``, the first at least the box's min_distance from the tray there, each next one that
+    far from the one before). A shorter last sequence is the start of the full one."""
+    from cvmpc_ros.evaluation.sequence import sequence_goals
+
+    if length < 1:
+        raise ValueError(f"sequence_jobs: length {length} must be >= 1")
+    jobs = []
+    for k in range(math.ceil(cfg.episodes / length)):
+        n = min(length, cfg.episodes - k * length)
+        s = sequence_seed(cfg.seed, k)
+        jobs.append((k, s, [g.tolist() for g in sequence_goals(n, s, cfg.start, cfg.robot)]))
+    return jobs
+
+
+def _run_sequence(job: tuple[int, int, list[list[float]], bool]) -> tuple[int, list[EpisodeResult]]:
+    """Goal sequence ``k`` (from :func:`sequence_jobs`, and whether to keep its goals' traces)
+    after one reset; each goal's result without its trace goes on the worker's report queue."""
+    import numpy as np
+
+    from cvmpc_ros.evaluation.sequence import run_goal_sequence
+
+    k, seed, goals, keep_trace = job
+    cfg: EvalConfig = _WORKER["cfg"]  # type: ignore[assignment]
+    report: Any = _WORKER.get("report")
+
+    def on_goal(j: int, r: EpisodeResult) -> None:
+        if report is not None:
+            report.put((k, j, dataclasses.replace(r, trace={})))
+
+    res = run_goal_sequence(_WORKER["ctrl"], _WORKER["sim"], _WORKER["obj"],  # type: ignore[arg-type]
+                            [np.array(g) for g in goals], start=cfg.start, seed=seed,
+                            time_limit_per_goal=cfg.time_limit, keep_trace=keep_trace,
+                            bounds=_WORKER["bounds"], on_goal=on_goal)  # type: ignore[arg-type]
+    return k, res
+
+
+def _relay(report: Any, progress: Callable[[int, int, EpisodeResult], None], errors: list[BaseException]) -> None:
+    """Call ``progress`` on each item of ``report`` until a None; it reads on after an error in
+    ``progress`` (kept in ``errors``), so that no worker blocks on a full queue."""
+    while (item := report.get()) is not None:
+        if not errors:
+            try:
+                progress(*item)
+            except BaseException as exc:  # re-raised by the caller
+                errors.append(exc)
+
+
+def evaluate_sequences(cfg: EvalConfig, length: int,
+                       progress: Callable[[int, int, EpisodeResult], None] | None = None
+                       ) -> tuple[dict[str, object], list[EpisodeResult]]:
+    """``cvmpc eval --sequence LENGTH``: the goal sequences of :func:`sequence_jobs`, each after one
+    reset, spread over ``cfg.workers`` processes like the episodes of :func:`evaluate`; each goal
+    judged as an episode (:func:`~cvmpc_ros.evaluation.sequence.run_goal_sequence`, its time limit
+    ``cfg.time_limit``, the motion bounds as in :func:`evaluate`). ``progress(k, j, result)`` as
+    goal j of sequence k is over (from a thread of this process; any order of the sequences).
+    Returns the JSON-ready summary (:func:`eval_summary`) and the goals' results, sequence by
+    sequence; the first ``cfg.trace_episodes`` keep their traces."""
+    import multiprocessing
+
+    jobs = [(k, s, goals, k * length < cfg.trace_episodes) for k, s, goals in sequence_jobs(cfg, length)]
+    report = relay = None
+    errors: list[BaseException] = []
+    if progress is not None:
+        report = multiprocessing.get_context().Queue()  # the pool's context: its workers inherit it
+        relay = threading.Thread(target=_relay, args=(report, progress, errors), name="eval-sequence-progress",
+                                 daemon=True)
+        relay.start()
+    try:
+        results = dict(_on_workers(cfg, _run_sequence, jobs, report))
+    finally:
+        _WORKER["report"] = None
+        if report is not None and relay is not None:
+            report.put(None)  # after every worker's own puts: the pool has shut down
+            relay.join()
+    if errors:
+        raise errors[0]
+    episodes = [r for k in sorted(results) for r in results[k]]
+    for n, r in enumerate(episodes):
+        if n >= cfg.trace_episodes:
+            r.trace = {}
+    return eval_summary(cfg, episodes, sequence_length=length), episodes

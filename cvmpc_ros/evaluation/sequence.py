@@ -11,7 +11,7 @@ with what the controller does when timing plays no part.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -52,7 +52,8 @@ def sequence_goals(n: int, seed: int, start: str = "center", robot: str = "panda
 def run_goal_sequence(controller: WaiterController, sim: Simulator, obj: ObjectSpec,
                       goals: Sequence[np.ndarray] | np.ndarray, *, start: str = "center", seed: int = 0,
                       time_limit_per_goal: float = 8.0, settle_steps: int = 5,
-                      keep_trace: bool = False, bounds: MotionBounds | None = None) -> list[EpisodeResult]:
+                      keep_trace: bool = False, bounds: MotionBounds | None = None,
+                      on_goal: Callable[[int, EpisodeResult], None] | None = None) -> list[EpisodeResult]:
     """The goals in order after ONE simulator reset (at ``start``), each from wherever the previous
     one ended; one :class:`~cvmpc_ros.evaluation.metrics.EpisodeResult` per goal.
 
@@ -75,6 +76,8 @@ def run_goal_sequence(controller: WaiterController, sim: Simulator, obj: ObjectS
 
     An object that fell or tipped stays so: every later goal ends at its first period with the same
     failure (the arm still moves; nothing is judged).
+
+    ``on_goal(i, result)`` is called as goal ``i`` is over (before the next one starts).
 
     Raises:
         InputError: a goal the controller rejects (outside the workspace, non-finite), before anything runs.
@@ -101,4 +104,6 @@ def run_goal_sequence(controller: WaiterController, sim: Simulator, obj: ObjectS
             if judge.observe(run.kin, run.res, tk, slip):
                 break
         results.append(judge.result(time_limit_per_goal))
+        if on_goal is not None:
+            on_goal(len(results) - 1, results[-1])
     return results
