@@ -2,7 +2,8 @@
 """Print the README's result tables (markdown) from the eval JSONs in results/ (written by cvmpc eval):
 
     scripts/results-table.py            # all tables
-    scripts/results-table.py main       # one of: main, franka_pid, heldout, left, pessimism, realtime
+    scripts/results-table.py main       # one of: main, franka_pid, heldout, left, pessimism, realtime, fr3,
+                                        # sequence
 """
 
 import json
@@ -160,8 +161,27 @@ def realtime() -> None:
               f"| {r['controller_step_ms_median']:.1f} / {r['controller_step_ms_p95']:.1f} ms |")
 
 
+def sequence() -> None:
+    """Goal sequences (scripts/eval-sequence.sh, cvmpc eval --sequence): every goal from wherever the
+    previous one left the arm, one reset per sequence; a row per results/sequence-*.json (the shipped
+    controllers in ORDER, then any other by name), statistics over all goals of all sequences."""
+    print("| controller | goals (sequences of) | success % | time to goal median / p95 [s] | time / t_min "
+          "| failures |")
+    print("|---|---|---|---|---|---|")
+    runs = [r for r in (load(p) for p in sorted(root.glob("sequence-*.json"))) if r is not None]
+    runs.sort(key=lambda r: (ORDER.index(r["controller"]) if r["controller"] in ORDER else len(ORDER),
+                             str(r["controller"]), str(r["object"])))
+    for r in runs:
+        q = distribution(r)
+        obj = "" if r["object"] == "cube" else f" ({r['object']})"
+        print(f"| `{r['controller']}`{obj} | {r['n_episodes']} ({r['sequence_length']}) "
+              f"| {100 * r['success_rate']:.1f} | {num(q, 'time_s_median')} / {num(q, 'time_s_p95')} "
+              f"| {num(q, 'time_ratio_median')} | {fails(r)} |")
+
+
 TABLES = {"main": lambda: metrics_table(root), "franka_pid": lambda: metrics_table(root / "franka_pid"),
-          "heldout": heldout, "left": left, "pessimism": pessimism, "realtime": realtime, "fr3": fr3}
+          "heldout": heldout, "left": left, "pessimism": pessimism, "realtime": realtime, "fr3": fr3,
+          "sequence": sequence}
 
 if __name__ == "__main__":
     for name in sys.argv[1:] or list(TABLES):
