@@ -15,10 +15,17 @@ from cvmpc_ros.errors import ConfigError
 
 
 def _guided(tmp_path, panda, base="mpc-friction"):  # type: ignore[no-untyped-def]
-    """A shipped controller with the approach guide on (off in every shipped one)."""
+    """A shipped controller with the approach guide's radius and acceleration given (the values of
+    _base.yaml, where it is on for every shipped controller)."""
     f = tmp_path / f"{base}-guided.yaml"
     f.write_text(f"base: {base}\napproach_guide: {{radius: 0.15, acceleration: 1.5}}\n")
     return make_controller(str(f), "cube", panda=panda, dtype=torch.float64)
+
+
+def _yaml(tmp_path, body, base="mpc-friction"):  # type: ignore[no-untyped-def]
+    f = tmp_path / "variant.yaml"
+    f.write_text(f"base: {base}\n{body}\n")
+    return f
 
 
 def _start(panda, ctrl, dq=None):  # type: ignore[no-untyped-def]
@@ -126,6 +133,70 @@ def test_approach_guide_section_is_checked(tmp_path) -> None:  # type: ignore[no
     f.write_text("base: mpc-goal\nmppi: {guide_particles: 0}\napproach_guide: {}\n")
     with pytest.raises(ConfigError, match=r"approach_guide.*mppi\.guide_particles.*g\.yaml"):
         load_controller_spec(f)
-    f.write_text("base: mpc-goal\nmppi: {guide_particles: 0}\n")
+    with pytest.raises(ConfigError, match=r"mppi\.guide_particles"):  # _base.yaml turns it on
+        load_controller_spec(_yaml(tmp_path, "mppi: {guide_particles: 0}", "mpc-goal"))
+    f.write_text("base: mpc-goal\nmppi: {guide_particles: 0}\napproach_guide: {enabled: false}\n")
     spec = load_controller_spec(f)
     assert spec.approach_guide is None and spec.mppi.guide_particles == 0
+
+
+def test_guide_is_dropped_where_its_rollout_nears_a_joint_limit(panda, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The elbow (joint 4) 0.25 rad from its upper limit (the arm near stretched) and the goal 0.12 m
+    further out: the guide unfolds the elbow, so it is dropped at the default 0.2 rad margin and
+    proposed at margin 0 (where its knots still stay on the limit's side)."""
+    ctrl = _guided(tmp_path, panda)
+    guide = ctrl.rollout.approach_guide
+    assert guide is not None and guide.cfg.joint_margin == 0.2
+    q0 = torch.tensor(panda.config.home_q("center"))
+    q0[3] = float(panda.q_upper[3]) - 0.25
+    zero = torch.zeros(7, dtype=torch.float64)
+    tray0 = ctrl.kin(q0, zero, zero)
+    out = tray0.p * torch.tensor([1.0, 1.0, 0.0], dtype=torch.float64)
+    goal = tray0.p + 0.12 * out / out.norm()
+    before = dict(guide.counts)
+    assert guide(q0, zero, None, goal) is None
+    assert guide.counts["joints"] == before["joints"] + 1
+    loose = make_controller(str(_yaml(tmp_path, "approach_guide: {joint_margin: 0.0}")), "cube", panda=panda,
+                            dtype=torch.float64).rollout.approach_guide
+    assert loose is not None
+    acts = loose(q0, zero, None, goal)
+    assert acts is not None and loose.counts["proposed"] == 1
+    q, _ = ctrl.rollout.integrate(q0, zero, acts)
+    assert float(q[0, :, 3].max()) > float(q0[3]) + 0.05 and float(q[0, :, 3].max()) <= float(panda.q_upper[3])
+
+
+def test_guide_is_dropped_where_it_nears_the_motion_bounds_or_makes_no_progress(panda, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Given the planner's motion bounds (a table 1 cm below the clearance of the lowest sphere of the
+    hand and tray at the start), a goal 0.1 m straight down is dropped for 'bounds', proposed
+    without them; a start moving away from the goal at 0.8 m/s cannot come back nearer within the
+    horizon at 1.5 m/s^2: dropped for 'progress'."""
+    from cvmpc_ros.control.motion_bounds import MotionBounds, MotionBoundsConfig
+    from cvmpc_ros.control.workspace import load_workspace
+    from cvmpc_ros.robot.collision_spheres import load_spheres
+
+    ctrl = _guided(tmp_path, panda)
+    guide = ctrl.rollout.approach_guide
+    assert guide is not None
+    q0, zero, tray0 = _start(panda, ctrl)
+    goal = tray0.p - torch.tensor([0.0, 0.0, 0.1], dtype=torch.float64)
+    probe = MotionBounds(MotionBoundsConfig(table_height=-1.0), panda, load_spheres(), load_workspace())
+    low = probe.kin.centers_numpy(q0.numpy()[None])[0, :-1, 2] - probe._radii  # each sphere's lowest point
+    hand = [i for i, sp in enumerate(probe.kin.spheres[: probe.n_spheres]) if sp.frame in ("hand", "tray")]
+    lowest = float(low[hand].min())
+    bounds = MotionBounds(MotionBoundsConfig(table_height=lowest - 0.02 - 0.01), panda, load_spheres(),
+                          load_workspace())
+    assert bounds.check(q0.numpy()[None]) == ""
+    assert guide(q0, zero, None, goal) is not None  # no bounds given
+    ctrl.planner(bounds)  # the planner hands its bounds to the guide
+    assert guide.bounds is bounds
+    n = guide.counts["bounds"]
+    assert guide(q0, zero, None, goal) is None and guide.counts["bounds"] == n + 1
+    ctrl.planner(None)
+    assert guide.bounds is None
+    # moving away fast
+    _, jac = ctrl.kin.forward_with_jacobian(q0, zero, zero)
+    away = torch.tensor([0.0, -0.8, 0.0], dtype=torch.float64)
+    dq0 = torch.linalg.pinv(jac[:3]) @ away
+    goal = tray0.p + torch.tensor([0.0, 0.1, 0.0], dtype=torch.float64)
+    n = guide.counts["progress"]
+    assert guide(q0, dq0, None, goal) is None and guide.counts["progress"] == n + 1

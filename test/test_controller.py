@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from cvmpc_ros.cli.main import main as cvmpc
+from cvmpc_ros.control.approach_guide import ApproachGuideConfig
 from cvmpc_ros.control.factory import make_controller
 from cvmpc_ros.control.rollout import RolloutState
 from cvmpc_ros.control.spec import controller_names, load_controller_spec
@@ -144,8 +145,10 @@ def test_every_shipped_controller_builds_its_cost_terms(panda) -> None:  # type:
         mp = ctrl.spec.mppi
         assert (mp.shaped_noise, mp.iterations, mp.guide_particles) == (False, 2, 4), n
         assert ctrl.spec.goal.approach_radius == (0.2 if n in ("mpc-friction", "mpc-biased") else 0.5), n
-        # the approach guide is off in every one (docs/agile-motion.md, session 8)
-        assert ctrl.spec.approach_guide is None and ctrl.rollout.approach_guide is None, n
+        # the approach guide is on in every one, with _base.yaml's values (docs/agile-motion.md, session 9)
+        assert ctrl.spec.approach_guide == ApproachGuideConfig(0.15, 1.5, 0.2, 0.2, 0.2), n
+        guide = ctrl.rollout.approach_guide
+        assert guide is not None and guide.cfg is ctrl.spec.approach_guide, n
     assert load_controller_spec("cvmpc").orientation.tilt_limit == 14.0  # type: ignore[union-attr]
     assert load_controller_spec("mpc-biased").nominal.mu == 0.6
     assert load_controller_spec("mpc-friction").nominal.mu is None

@@ -169,6 +169,25 @@ def test_braking_tail_is_exact_at_rest_and_within_its_limits() -> None:
     assert tail(q0, np.zeros(7), np.zeros(7))[0].shape == (0, 7)  # at rest already: nothing to add
 
 
+def test_braking_tail_from_a_knot_accelerating_past_its_fractions_keeps_the_hard_limits() -> None:
+    """A knot accelerating at 0.9 of the safety filter's limits (past the braking fractions, 0.5):
+    no stop keeps the fractions, so the tail gives them up (``last_feasible`` False) but keeps the
+    filter's limits, also at limit_fraction 0.5 (there the datasheet limits would allow twice as much)."""
+    for f in (1.0, 0.5):
+        ctl = make_controller("mpc-goal", "cube", limit_fraction=f)
+        tail = ctl.planner().tail
+        hard_a = ctl.safety.a_max
+        np.testing.assert_allclose(tail.a_full, hard_a)
+        q0 = ctl.panda.config.home_q("center")
+        rng = np.random.default_rng(1)
+        for _ in range(6):
+            v0 = rng.uniform(-0.8, 0.8, 7) * f
+            a0 = 0.9 * hard_a * rng.choice([-1.0, 1.0], 7)
+            q, v, a = tail(q0, v0, a0)
+            assert not tail.last_feasible and not np.any(v[-1])
+            assert np.all(np.abs(a) <= hard_a + 1e-9), (f, np.abs(a).max(0) / hard_a)
+
+
 def test_killed_controller_stops_the_arm_with_the_object_on_the_tray() -> None:
     """Lockstep physics: the controller stops mid-motion; the simulated arm follows the last
     message's plan and tail to rest, the cube slides under 2 mm."""

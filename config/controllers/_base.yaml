@@ -17,9 +17,11 @@ mppi:
   num_best_keep: 1
   iterations: 2             # two MPPI iterations per period: the final settle (docs/agile-motion.md)
   guide_particles: 4        # braking sequences proposed by the rollout: the stop the Gaussian rarely draws (docs/agile-motion.md)
-# (the approach guide -- section approach_guide, cvmpc_ros/control/approach_guide.py -- is not on: it
-# shortened the 60-goal runs by a quarter but led CV-MPC into traps in goal sequences and mpc-goal
-# into a second near-table halt in the motion-bounds test; docs/agile-motion.md, session 8)
+# near the goal one guide is the approach itself, a resolved-rate motion along the goal cost's profile on
+# a level tray, dropped where its own rollout makes no progress, nears a joint limit or the motion bounds
+# (cvmpc_ros/control/approach_guide.py; docs/agile-motion.md, sessions 8 and 9)
+approach_guide: {radius: 0.15, acceleration: 1.5, level_time_constant: 0.2, self_motion_time_constant: 0.2,
+                 joint_margin: 0.2}
 rollout: {dt: 0.02, n_uniform: 10, dt_max: 0.1}
 # the goal: distance, a level tray at rest near it, and the approach profile (cvmpc_ros/control/costs/goal.py):
 # v_ref = min(0.7 m/s, sqrt(2 * 1.5 m/s^2 * d), d / 0.15 s) toward the goal, its error priced pseudo-Huber

@@ -10,17 +10,30 @@ why): within ``radius`` of the goal, the tray twist xi = [v; w] moves from its c
     v_ref = (goal - p) / d * min(approach_speed, sqrt(2 a d), d / tau)   (the goal cost's profile),
     w_ref = (n x z) / level_time_constant                                (turning the normal n up),
 
-at most ``acceleration`` [m/s^2] (angular: ``acceleration`` / rho) per second, integrated along the
-horizon from the start's tray state (a straight-line prediction of p and n); the joint velocities
-are the rho-weighted, damped pseudo-inverse of the start's tray Jacobian applied to that twist,
-plus the start's self-motion decaying with ``self_motion_time_constant``; each knot acceleration
-is the slope from the rollout's velocity at the knot to the next target (the rollout integrates
-linear ramps between knots, so the guide's velocity lags the targets by about a step, without the
-knot-rate ringing of an exact inverse), clamped to the action bounds. The Jacobian is the
-start's for the whole horizon, which is why the guide is only proposed near the goal: there the
-motion is short and the pose changes little. Far from it, the optimizer's own samples decide (a
-min-norm joint motion over a long move can lead the arm into its joint limits). Like every
-particle, the guide wins only where the cost prefers it.
+at most ``acceleration`` [m/s^2] (angular: ``acceleration`` / rho) per second from the start's tray
+twist. It is a resolved-rate loop closed along the horizon: at every knot p, n and the tray
+Jacobian J are those of the knot's configuration (Pinocchio, a few microseconds each), the joint
+velocity target is the rho-weighted, damped pseudo-inverse of J applied to the twist plus the
+knot's self-motion (null space of J) decaying with ``self_motion_time_constant``, and the knot
+acceleration is the slope from the rollout's velocity at the knot to that target (the rollout
+integrates linear ramps between knots, so the guide's velocity lags its targets by about a step,
+without the knot-rate ringing of an exact inverse), clamped to the action bounds; the knots are
+integrated exactly as the rollout integrates them.
+
+It is not proposed (the longest stop keeps its place) where its own rollout
+
+* ends no nearer the goal than it starts (a pose at the edge of reach where the min-norm motion
+  does not close the distance),
+* brings a joint nearer than ``joint_margin`` to a position limit (nearer than at the start, where
+  it starts nearer): the elbow folded at the edge of reach is where the session-8 guide led
+  CV-MPC into goal sequences it never finished (docs/agile-motion.md),
+* or, given the planner's motion bounds (:meth:`keep_within`), leaves them (goes further out than
+  the start, where it starts outside): they are checked on every sent knot, and a guide that the
+  cost preferred near the table led to a halt.
+
+Far from the goal it is not proposed either: there the optimizer's own samples decide (a min-norm
+joint motion over a long move can lead the arm into its joint limits). Like every particle, the
+guide wins only where the cost prefers it.
 """
 
 from __future__ import annotations
@@ -33,11 +46,12 @@ import numpy as np
 import torch
 
 from cvmpc_ros.control.costs.goal import GoalCost
+from cvmpc_ros.control.motion_bounds import MotionBounds
 from cvmpc_ros.yamlio import ranged
 
-#: (q, dq, ddq), each (nq,) -> the tray state of one configuration: p, v, w (3,), R (3, 3), J (6, nq)
-#: [linear; angular], world-aligned (e.g. :meth:`~cvmpc_ros.robot.model.RobotModel.tray_state`)
-TrayStateFn = Callable[[np.ndarray, np.ndarray, np.ndarray], dict[str, np.ndarray]]
+#: q (nq,) -> the tray pose and Jacobian of one configuration: p (3,), R (3, 3), J (6, nq) [linear;
+#: angular], world-aligned (:meth:`~cvmpc_ros.robot.model.RobotModel.tray_pose_jacobian`)
+PoseJacobianFn = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -47,7 +61,13 @@ class ApproachGuideConfig:
     radius: float = ranged(0.15, gt=0.0, le=1.0)  #: [m] proposed while the tray is this close to the goal
     acceleration: float = ranged(1.5, gt=0.0, le=10.0)  #: [m/s^2] rate of change of the guide's tray velocity
     level_time_constant: float = ranged(0.2, gt=0.0, le=5.0)  #: [s] tau of the re-levelling rate
-    self_motion_time_constant: float = ranged(0.2, gt=0.0, le=5.0)  #: [s] decay of the start's self-motion
+    self_motion_time_constant: float = ranged(0.2, gt=0.0, le=5.0)  #: [s] decay of the self-motion
+    #: [rad] not proposed where its rollout brings a joint nearer than this to a position limit
+    joint_margin: float = ranged(0.2, ge=0.0, le=1.0)
+
+
+#: why a guide was not proposed (the keys of :attr:`ApproachGuide.counts`, with 'proposed' and 'far')
+DROPS = ("progress", "joints", "bounds")
 
 
 class ApproachGuide:
@@ -56,54 +76,70 @@ class ApproachGuide:
     Args:
         cfg: the section ``approach_guide``.
         goal: the controller's goal cost (its approach profile, :meth:`GoalCost.speed_at`).
-        tray_state: the start's tray state and Jacobian (:data:`TrayStateFn`; Pinocchio's, for one
-            state much cheaper than the batched recursion).
+        pose_jacobian: q (nq,) -> the tray's p (3,) [m], R (3, 3), J (6, nq) [linear; angular],
+            world-aligned (:meth:`~cvmpc_ros.robot.model.RobotModel.tray_pose_jacobian`).
         dts: (H,) [s] the rollout's step lengths.
         action_bounds: (lo, hi), each (nq,) [rad/s^2] the rollout's action bounds.
+        q_limits: (lower, upper), each (nq,) [rad] the joint position limits.
         radius_rho: [m] rho weighting angular against linear motion (``rollout.basis_radius``).
         damping: [m] damping of the pseudo-inverse (``rollout.basis_damping``).
+
+    Attributes:
+        counts: how often it was proposed, too far, or dropped for each reason of :data:`DROPS`.
     """
 
-    def __init__(self, cfg: ApproachGuideConfig, goal: GoalCost, tray_state: TrayStateFn,
+    def __init__(self, cfg: ApproachGuideConfig, goal: GoalCost, pose_jacobian: PoseJacobianFn,
                  dts: torch.Tensor, action_bounds: tuple[torch.Tensor, torch.Tensor],
-                 radius_rho: float, damping: float):
+                 q_limits: tuple[np.ndarray, np.ndarray], radius_rho: float, damping: float):
         self.cfg = cfg
         self.goal = goal
-        self.tray_state = tray_state
+        self.pose_jacobian = pose_jacobian
         self.dts = dts.detach().cpu().numpy().astype(np.float64)  # (H,) [s]
-        self.t = np.cumsum(self.dts)  # (H,) [s] the knots' times
         self.lo = action_bounds[0].detach().cpu().numpy().astype(np.float64)
         self.hi = action_bounds[1].detach().cpu().numpy().astype(np.float64)
+        self.q_lo = np.asarray(q_limits[0], dtype=np.float64)
+        self.q_hi = np.asarray(q_limits[1], dtype=np.float64)
         self.w = np.array([1.0, 1.0, 1.0, radius_rho, radius_rho, radius_rho])  # (6,) W
         self.damp = damping**2 * np.eye(6)
         self.rate_lin = cfg.acceleration * self.dts  # (H,) [m/s] per step
         self.rate_ang = cfg.acceleration / radius_rho * self.dts  # (H,) [rad/s] per step
-        self.null_decay = np.exp(-self.t / cfg.self_motion_time_constant)  # (H,)
+        self.null_keep = np.exp(-self.dts / cfg.self_motion_time_constant)  # (H,) self-motion kept per step
+        self.bounds: MotionBounds | None = None
+        self.counts = dict.fromkeys(("proposed", "far", *DROPS), 0)
         self._dtype, self._device = dts.dtype, dts.device
+
+    def keep_within(self, bounds: MotionBounds | None) -> None:
+        """Check the guide's knots against ``bounds`` as the controller loop checks every sent knot
+        (:meth:`~cvmpc_ros.control.motion_bounds.MotionBounds.check`, measured from the guide's start;
+        the controller's planner passes the bounds it keeps); None: no such check."""
+        self.bounds = bounds
 
     def __call__(self, q: torch.Tensor, dq: torch.Tensor, ddq: torch.Tensor | None, goal: torch.Tensor
                  ) -> torch.Tensor | None:
         """(1, H, nq) [rad/s^2] the guide from the start (q, dq, ddq) (nq,) towards ``goal`` (3,)
-        [m], or None when the tray is farther than ``radius`` from it."""
-        q0 = q.detach().cpu().numpy().astype(np.float64)
-        dq0 = dq.detach().cpu().numpy().astype(np.float64)
-        a_prev = np.zeros_like(dq0) if ddq is None else ddq.detach().cpu().numpy().astype(np.float64)
-        tray = self.tray_state(q0, dq0, a_prev)
-        p = np.array(tray["p"], dtype=np.float64)
+        [m], or None where it is not proposed: the tray farther than ``radius`` from the goal, or
+        the guide's rollout failing a check of the module docstring."""
+        q_h = q.detach().cpu().numpy().astype(np.float64)
+        v_h = dq.detach().cpu().numpy().astype(np.float64)
+        a_prev = np.zeros_like(v_h) if ddq is None else ddq.detach().cpu().numpy().astype(np.float64)
         g = goal.detach().cpu().numpy().astype(np.float64)
-        if float(np.linalg.norm(g - p)) > self.cfg.radius:
+        p, R, J = self.pose_jacobian(q_h)
+        d0 = float(np.linalg.norm(g - p))
+        if d0 > self.cfg.radius:
+            self.counts["far"] += 1
             return None
-        J = np.asarray(tray["J"], dtype=np.float64)  # (6, nq)
-        n = np.array(tray["R"], dtype=np.float64)[:, 2]
-        xi = np.concatenate([tray["v"], tray["w"]]).astype(np.float64)
-        jw = J * self.w[:, None]
-        pinv = jw.T @ np.linalg.inv(jw @ jw.T + self.damp)  # (nq, 6)
-        null0 = dq0 - pinv @ (jw @ dq0)  # the start's self-motion
+        xi = J @ v_h  # (6,) the start's tray twist [v; w]
         tau_l = self.cfg.level_time_constant
-        H = self.dts.shape[0]
-        acts = np.empty((H, dq0.shape[0]))
-        v_prev = dq0
+        H, nq = self.dts.shape[0], v_h.shape[0]
+        acts = np.empty((H, nq))
+        qs = np.empty((H + 1, nq))
+        qs[0] = q_h
         for h in range(H):
+            if h:
+                p, R, J = self.pose_jacobian(q_h)
+            n = R[:, 2]
+            jw = J * self.w[:, None]
+            pinv = jw.T @ np.linalg.inv(jw @ jw.T + self.damp)  # (nq, 6)
             to = g - p
             d = float(np.linalg.norm(to))
             v_ref = to * (self.goal.speed_at(d) / (d + 1e-9))
@@ -111,17 +147,32 @@ class ApproachGuide:
             dv, dw = v_ref - xi[:3], w_ref - xi[3:]
             xi[:3] += dv * min(1.0, self.rate_lin[h] / (math.sqrt(dv @ dv) + 1e-12))
             xi[3:] += dw * min(1.0, self.rate_ang[h] / (math.sqrt(dw @ dw) + 1e-12))
+            self_motion = v_h - pinv @ (jw @ v_h)
+            dq_target = pinv @ (self.w * xi) + self_motion * self.null_keep[h]
             dt = self.dts[h]
-            p = p + xi[:3] * dt
-            w = xi[3:]
-            n = n + dt * np.array([w[1] * n[2] - w[2] * n[1], w[2] * n[0] - w[0] * n[2], w[0] * n[1] - w[1] * n[0]])
-            n /= math.sqrt(n @ n)
-            dq_target = pinv @ (self.w * xi) + null0 * self.null_decay[h]
             # the knot acceleration of the step's mean slope to dq_target (the exact trapezoid inverse,
             # 2 (dq_target - dq) / dt - a_prev, rings at the knot rate from any start acceleration;
             # this one lags by about a step and any error decays by half per step)
-            a = np.clip((dq_target - v_prev) / dt, self.lo, self.hi)
-            v_prev = v_prev + dt * (a_prev + a) / 2.0
+            a = np.clip((dq_target - v_h) / dt, self.lo, self.hi)
+            q_h = q_h + dt * v_h + dt * dt * (2.0 * a_prev + a) / 6.0  # the rollout's integration
+            v_h = v_h + dt * (a_prev + a) / 2.0
             a_prev = a
             acts[h] = a
+            qs[h + 1] = q_h
+        why = self._dropped(qs, g, d0)
+        self.counts[why or "proposed"] += 1
+        if why:
+            return None
         return torch.as_tensor(acts, dtype=self._dtype, device=self._device).unsqueeze(0)
+
+    def _dropped(self, qs: np.ndarray, g: np.ndarray, d0: float) -> str:
+        """'' where the guide's knots qs (H + 1, nq) (the start first) pass the module docstring's
+        checks, else the first failed one of :data:`DROPS`."""
+        if float(np.linalg.norm(g - self.pose_jacobian(qs[-1])[0])) > max(d0, 1e-3):
+            return "progress"
+        room = np.minimum(qs - self.q_lo, self.q_hi - qs)  # (H + 1, nq) [rad] to the nearer limit
+        if np.any(room[1:] < np.minimum(room[0], self.cfg.joint_margin) - 1e-9):
+            return "joints"
+        if self.bounds is not None and self.bounds.check(qs[1:], ref=self.bounds.reference(qs[0])):
+            return "bounds"
+        return ""

@@ -29,13 +29,15 @@ state keeps:
 Where the controller has motion bounds (the workspace box, the table plane: a callable ``excess``
 of the states), the chosen stop must also keep them — no worse than its start: a long, gentle stop
 travels v0 T / 2, so near the box's edge the gentlest object-safe stop may leave it; then the
-longest shorter one that keeps the bounds is taken — within the full joint limits if the braking
-fractions do not allow one (a harder stop inside the box rather than a soft one outside) —, the
-shortest if none does.
+longest shorter one that keeps the bounds is taken — within the hard limits (the safety filter's)
+if the braking fractions do not allow one (a harder stop inside the box rather than a soft one
+outside) —, the shortest if none does.
 
-If no duration passes the object check, the longest that keeps the joint limits is used; if none
-keeps the positions and velocities, the shortest that keeps acceleration and jerk (the least
-travel); :attr:`BrakingTail.last_feasible` says when a bound was given up.
+Where no duration keeps the braking fractions (a start accelerating harder than they allow), the
+durations within the hard limits (the safety filter's) are the candidates. If no duration passes
+the object check, the longest that keeps the joint limits is used; if none keeps the positions and
+velocities, the shortest that keeps acceleration and jerk (the least travel);
+:attr:`BrakingTail.last_feasible` says when a bound was given up.
 """
 
 from __future__ import annotations
@@ -113,6 +115,9 @@ class BrakingTail:
             (None: unbounded); a knot already beyond a bound may not go further out.
         bounds_excess: q (M, nq) -> (M,) [m] how far each state is beyond the motion bounds (<= 0:
             inside; e.g. :meth:`~cvmpc_ros.control.motion_bounds.MotionBounds.excess`), or None.
+        a_hard, j_hard: (nq,) [rad/s^2, rad/s^3] the most a stop may ever use: where no duration keeps
+            the braking fractions (a start accelerating harder than they allow), and to keep the
+            motion bounds (the safety filter's limits; None: ``a_max``, ``j_max``).
     """
 
     def __init__(self, cfg: BrakingConfig, period: float, a_max: np.ndarray, j_max: np.ndarray,
@@ -120,13 +125,15 @@ class BrakingTail:
                  object_violation: Callable[[TrayState], torch.Tensor] | None, mu_model: float | None = None,
                  q_lower: np.ndarray | None = None, q_upper: np.ndarray | None = None,
                  velocity_bounds: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None,
-                 bounds_excess: Callable[[np.ndarray], np.ndarray] | None = None):
+                 bounds_excess: Callable[[np.ndarray], np.ndarray] | None = None,
+                 a_hard: np.ndarray | None = None, j_hard: np.ndarray | None = None):
         self.cfg = cfg
         self.period = float(period)
         self.a_lim = np.asarray(a_max, dtype=np.float64) * cfg.acceleration_fraction
         self.j_lim = np.asarray(j_max, dtype=np.float64) * cfg.jerk_fraction
-        self.a_full = np.asarray(a_max, dtype=np.float64)  #: the limits a stop may use to keep the bounds
-        self.j_full = np.asarray(j_max, dtype=np.float64)
+        #: the limits a stop may use where the fractions cannot be kept, or to keep the bounds
+        self.a_full = np.asarray(a_max if a_hard is None else a_hard, dtype=np.float64)
+        self.j_full = np.asarray(j_max if j_hard is None else j_hard, dtype=np.float64)
         self.tray_states = tray_states
         self.violation = object_violation
         n_max = max(1, round(cfg.max_duration / self.period))
@@ -185,9 +192,14 @@ class BrakingTail:
                          axis=(1, 2))
                   & np.all((vel >= np.minimum(v_lo, v0) - 1e-9) & (vel <= np.maximum(v_hi, v0) + 1e-9), axis=(1, 2)))
         ok = ok_dyn & ok_arm
+        # within the hard limits (the safety filter's), not only the braking fractions
+        ok_full = ok_arm & (np.all(acc <= self._a_full_tol, axis=(1, 2))
+                            & np.all(jerk <= self._j_full_tol, axis=(1, 2)))
         cands = [n for n, good in zip(self.ladder, ok, strict=True) if good]
-        if not cands:  # give up acceleration/jerk before positions/velocities; else the least travel
-            cands = ([n for n, good in zip(self.ladder, ok_arm, strict=True) if good]
+        # give up the fractions, then acceleration/jerk before positions/velocities; else the least travel
+        if not cands:
+            cands = ([n for n, good in zip(self.ladder, ok_full, strict=True) if good]
+                     or [n for n, good in zip(self.ladder, ok_arm, strict=True) if good]
                      or [next((n for n, good in zip(self.ladder, ok_dyn, strict=True) if good), self.ladder[0])])
         # the stops evaluated in this call, per duration: their knots and mid-knots (q, dq, ddq)
         stops: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
@@ -214,10 +226,8 @@ class BrakingTail:
             i = len(cands) - 1 if i < len(cands) - 1 and i + stride >= len(cands) else i + stride
             stride *= 2
         if self.bounds_excess is not None:
-            # within the full datasheet limits (not only the braking fractions): what a stop may use
-            # to keep the motion bounds
-            ok_full = ok_arm & (np.all(acc <= self._a_full_tol, axis=(1, 2))
-                                & np.all(jerk <= self._j_full_tol, axis=(1, 2)))
+            # within the hard limits (not only the braking fractions): what a stop may use to keep the
+            # motion bounds
             harder = [n for n, good in zip(self.ladder, ok_full, strict=True) if good]
             kept, in_bounds = self._within_bounds(q0, sorted(set(cands) | set(harder)), chosen, stop)
             # a shorter stop than the object check chose gives up the object (and maybe the fractions)

@@ -108,9 +108,9 @@ class WaiterController:
         guide = None
         if spec.approach_guide is not None:
             goal_cost = next(c for c in costs if isinstance(c, GoalCost))
-            guide = ApproachGuide(spec.approach_guide, goal_cost, panda.tray_state,
+            guide = ApproachGuide(spec.approach_guide, goal_cost, panda.tray_pose_jacobian,
                                   torch.tensor(dts, dtype=dtype, device=self.device), (-bound, bound),
-                                  r.basis_radius, r.basis_damping)
+                                  (panda.q_lower, panda.q_upper), r.basis_radius, r.basis_damping)
         self.rollout = PandaRollout(self.kin, costs, dts, bound, basis_radius=r.basis_radius,
                                     basis_damping=r.basis_damping, approach_guide=guide)
         self.mppi = MPPI(spec.mppi, self.rollout, device=self.device, dtype=dtype)
@@ -131,7 +131,8 @@ class WaiterController:
         """A rolling-trajectory planner over this controller (spec sections ``rolling``, ``braking``):
         the braking tail checks the object with the friction-cone model where this controller has
         one, else with the tray bound ``braking.mu``; it keeps the joint limits of the safety filter
-        and, given ``bounds``, the motion bounds (the box and the table the loop checks)."""
+        and, given ``bounds``, the motion bounds (the box and the table the loop checks), which the
+        approach guide (where this controller has one) is then checked against too."""
         lim = self.panda.config.limits
         cone = next((c for c in self.rollout.costs if isinstance(c, FrictionConeCost)), None)
         violation, mu = None, None
@@ -141,7 +142,10 @@ class WaiterController:
         tail = BrakingTail(self.spec.braking, self.dt, np.asarray(lim.acceleration), np.asarray(lim.jerk),
                            self.panda_tray_states, violation, mu, q_lower=self.safety.lo, q_upper=self.safety.hi,
                            velocity_bounds=self.safety.velocity_bounds,
-                           bounds_excess=None if bounds is None else bounds.excess)
+                           bounds_excess=None if bounds is None else bounds.excess,
+                           a_hard=self.safety.a_max, j_hard=self.safety.j_max)
+        if self.rollout.approach_guide is not None:  # the guide keeps the bounds the planner keeps
+            self.rollout.approach_guide.keep_within(bounds)
         return RollingPlanner(self, self.spec.rolling, tail)
 
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:

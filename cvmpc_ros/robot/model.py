@@ -87,6 +87,18 @@ class RobotModel:
             "J": np.array(jac),
         }
 
+    def tray_pose_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tray pose and Jacobian of one configuration q (nq,): p (3,) [m], R (3, 3), J (6, nq)
+        [linear; angular], world-aligned; a per-thread pin.Data reused (a few microseconds a call)."""
+        data = getattr(self._scratch, "data", None)
+        if data is None:
+            data = self._scratch.data = self.model.createData()
+        q = np.ascontiguousarray(q, dtype=np.float64)
+        pin.forwardKinematics(self.model, data, q)
+        oMf = pin.updateFramePlacement(self.model, data, self.tray_frame_id)
+        jac = pin.computeFrameJacobian(self.model, data, q, self.tray_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        return np.array(oMf.translation), np.array(oMf.rotation), np.array(jac)
+
     def tray_states(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> dict[str, np.ndarray]:
         """Reference tray states of a few configurations (M, nq) each, by Pinocchio: the fields of
         :meth:`tray_state` but J, stacked: p (M, 3), R (M, 3, 3), v, w, a, alpha (M, 3).
