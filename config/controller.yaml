@@ -39,8 +39,9 @@ controller:
     table_height: 0.0               # [m] world z of the table top (0: the plane the base stands on)
     table_clearance: 0.02           # [m]
     box_margin: 0.03                # [m] how far the tray origin may pass the workspace box
-    bounds_cost_weight: 0.0         # [1/m^2] the same bounds priced on the MPC rollouts (tray only; 0: off).
-                                    #   Off: with it on (1e5) the ROS controller is no longer the one that
-                                    #   `cvmpc eval` measures (slower near the box edges, other slips);
-                                    #   the braking tail keeps the bounds and the check halts what leaves them
+    bounds_cost_weight: 100000.0    # [1/m^2] the same bounds priced on the MPC rollouts (tray origin, its
+                                    #   stopping point, the tray's spheres; 0: off). `cvmpc eval` and the
+                                    #   real-time bench's lockstep reference read it from here too, so they
+                                    #   run this controller; without it the plan could leave the box by more
+                                    #   than box_margin in real time and the check halted (docs/command-path.md)
     collision: ""                   # collision-sphere file; empty = the shipped config/collision.yaml

@@ -29,6 +29,6 @@ controller:
                                     #   plane the base stands on)
     table_clearance: 0.05           # [m] every collision sphere at least this above the table
     box_margin: 0.02                # [m] how far the tray origin may pass the workspace box
-    bounds_cost_weight: 0.0         # [1/m^2] the bounds priced on the MPC rollouts (tray only; 0: off, as
-                                    #   in the evaluated controller; the check and the braking tail keep them)
+    bounds_cost_weight: 100000.0    # [1/m^2] the bounds priced on the MPC rollouts (tray only; 0: off), as
+                                    #   in the evaluated controller; the check and the braking tail keep them
     collision: ""                   # collision-sphere file; empty = the shipped config/collision.yaml

@@ -67,7 +67,7 @@ def test_params_files_load_as_the_node_config(tmp_path) -> None:  # type: ignore
     bounds from); a key the node does not declare is an error naming it."""
     sim = ControllerNodeConfig.from_params_file()
     real = ControllerNodeConfig.from_params_file("config/controller_real.yaml")
-    assert sim.motion_bounds and sim.start_enabled and sim.bounds_cost_weight == 0.0
+    assert sim.motion_bounds and sim.start_enabled and sim.bounds_cost_weight == real.bounds_cost_weight == 1e5
     assert (real.start_enabled, real.halt_disables, real.limit_fraction) == (False, True, 0.5)
     assert real.table_clearance == 0.05 and real.box_margin == 0.02
     bad = tmp_path / "c.yaml"
@@ -75,3 +75,20 @@ def test_params_files_load_as_the_node_config(tmp_path) -> None:  # type: ignore
     with pytest.raises(ConfigError) as e:
         ControllerNodeConfig.from_params_file(bad)
     assert e.value.field == "controller.ros__parameters.table_hieght"
+
+
+def test_the_evaluation_runs_the_node_s_controller_with_its_bounds_cost() -> None:
+    """`cvmpc eval` (its worker) and the node build the same cost terms from config/controller.yaml:
+    the bounds priced on the rollouts (``motion_bounds``, its weight) where the node has bounds, and
+    neither without them (``--no-motion-bounds``, ``motion_bounds: false``)."""
+    from cvmpc_ros.evaluation import runner
+
+    node = assemble(ControllerNodeConfig(controller="mpc-goal"))
+    runner._init_worker(runner.EvalConfig(controller="mpc-goal", object="cube"), 1)
+    names = [c.name for c in runner._WORKER["ctrl"].rollout.costs]  # type: ignore[attr-defined]
+    assert names == [c.name for c in node.controller.rollout.costs] and names[-1] == "motion_bounds"
+    assert runner._WORKER["ctrl"].rollout.costs[-1].weight == 1e5  # type: ignore[attr-defined]
+    runner._init_worker(runner.EvalConfig(controller="mpc-goal", object="cube", motion_bounds=False), 1)
+    off = assemble(ControllerNodeConfig(controller="mpc-goal", motion_bounds=False))
+    names = [c.name for c in runner._WORKER["ctrl"].rollout.costs]  # type: ignore[attr-defined]
+    assert names == [c.name for c in off.controller.rollout.costs] and "motion_bounds" not in names

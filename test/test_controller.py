@@ -53,7 +53,7 @@ COMMON_TERMS = {
     "joint_limits": {"weight": 1000.0},
     "stop": {"weight": 100.0},
     "manipulability": {"weight": 30.0},
-    "posture": {"weight": 0.02},
+    "posture": {"weight": 1.0},
     "tray_velocity": {"limit_weight": 1000.0},
 }
 OWN_TERMS = {

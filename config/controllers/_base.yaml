@@ -32,5 +32,8 @@ goal: {weight: 100.0, terminal_weight: 300.0, level_weight: 2000.0, level_radius
 joint_limits: {weight: 1000.0, position_margin: 0.1, velocity_fraction: 0.9}
 stop: {weight: 100.0, acceleration_fraction: 0.5}
 manipulability: {weight: 30.0, threshold: 0.04}
-posture: {weight: 0.02}
+# the pull towards the centre start's configuration: at 0.02 goal sequences let the arm drift to another
+# IK branch (shoulder pitched forward, elbow and wrist 0.1 rad from their limits) where a goal near the
+# base was not reached in 10 s; 1.0 keeps it (docs/agile-motion.md, session 9)
+posture: {weight: 1.0}
 tray_velocity: {limit_weight: 1000.0, linear_limit: 1.2, angular_limit: 2.0}   # the Cartesian speed limits

@@ -20,7 +20,7 @@ import torch
 from cvmpc_ros.control.controller import WaiterController
 from cvmpc_ros.control.factory import make_controller
 from cvmpc_ros.control.loop import ControlLoop, LoopConfig
-from cvmpc_ros.control.motion_bounds import BoundsCost, MotionBounds, MotionBoundsConfig
+from cvmpc_ros.control.motion_bounds import MotionBounds, MotionBoundsConfig, bounds_costs
 from cvmpc_ros.control.spec import load_controller_spec
 from cvmpc_ros.control.workspace import load_workspace
 from cvmpc_ros.errors import ConfigError
@@ -60,7 +60,7 @@ class ControllerNodeConfig:
     table_height: float = 0.0  #: [m] world z of the table top
     table_clearance: float = ranged(0.02, ge=0.0)  #: [m] every collision sphere this far above the table
     box_margin: float = ranged(0.03, ge=0.0)  #: [m] how far the tray origin may pass the workspace box
-    bounds_cost_weight: float = ranged(0.0, ge=0.0)  #: [1/m^2] the bounds priced on the rollouts (0: off)
+    bounds_cost_weight: float = ranged(1e5, ge=0.0)  #: [1/m^2] the bounds priced on the rollouts (0: off)
     collision: str = ""  #: collision-sphere file ('': config/collision.yaml)
 
     def validate(self) -> None:
@@ -174,7 +174,7 @@ def assemble(cfg: ControllerNodeConfig) -> Assembly:
     bounds = MotionBounds(bounds_cfg, robot, load_spheres(cfg.collision or None), workspace) \
         if cfg.motion_bounds else None
     dtype = torch.float32
-    costs = [BoundsCost(bounds, dtype, cfg.device)] if bounds is not None and bounds_cfg.cost_weight > 0 else []
+    costs = bounds_costs(bounds, dtype, cfg.device)
     ctl = make_controller(cfg.controller, cfg.object, mu=cfg.mu if cfg.mu > 0.0 else None, device=cfg.device,
                           model=(cfg.model or None) if has_values else None, panda=robot, workspace=workspace,
                           dtype=dtype, limit_fraction=cfg.limit_fraction, extra_costs=costs)

@@ -165,3 +165,11 @@ class BoundsCost:
             depth = torch.relu(self.floor - z)
             cost = cost + torch.relu(depth - depth[:, :1]).amax(-1).square()
         return self.weight * cost
+
+
+def bounds_costs(bounds: MotionBounds | None, dtype: torch.dtype = torch.float32,
+                 device: str | torch.device = "cpu") -> list[BoundsCost]:
+    """The cost terms a controller running within ``bounds`` gets: :class:`BoundsCost` where there
+    are bounds and their ``cost_weight`` is positive, else none. One rule for the controller node
+    and the in-process evaluation, so that both run the same controller."""
+    return [BoundsCost(bounds, dtype, device)] if bounds is not None and bounds.cfg.cost_weight > 0.0 else []

@@ -46,7 +46,8 @@ class EvalConfig:
 
 def node_bounds(robot: Any) -> Any:
     """The motion bounds the controller node runs with by default — those of config/controller.yaml
-    (its box margin, table height and clearance, collision file) — for a robot model."""
+    (its box margin, table height and clearance, cost weight, collision file) — for a robot model
+    (:func:`~cvmpc_ros.control.motion_bounds.bounds_costs` gives the cost terms they add)."""
     from cvmpc_ros.control.assembly import ControllerNodeConfig
     from cvmpc_ros.control.motion_bounds import MotionBounds
     from cvmpc_ros.control.workspace import load_workspace
@@ -108,6 +109,7 @@ def _init_worker(cfg: EvalConfig, threads: int, report: Any = None) -> None:
     import torch
 
     from cvmpc_ros.control.factory import make_controller
+    from cvmpc_ros.control.motion_bounds import bounds_costs
     from cvmpc_ros.objects import load_object
     from cvmpc_ros.robot.model import build_robot_model
     from sim_bridge.simulator import Simulator
@@ -116,10 +118,12 @@ def _init_worker(cfg: EvalConfig, threads: int, report: Any = None) -> None:
     obj = load_object(cfg.object)
     robot = build_robot_model(cfg.robot)
     _WORKER["obj"] = obj
+    bounds = node_bounds(robot) if cfg.motion_bounds else None
     _WORKER["ctrl"] = make_controller(cfg.controller, obj, mu=cfg.mu, model=cfg.model, lam=cfg.lam,
-                                      members=cfg.members, weight=cfg.weight, device=cfg.device, panda=robot)
+                                      members=cfg.members, weight=cfg.weight, device=cfg.device, panda=robot,
+                                      extra_costs=bounds_costs(bounds, device=cfg.device))  # as the node does
     _WORKER["sim"] = Simulator(obj, robot=robot.config, tracking=cfg.tracking)
-    _WORKER["bounds"] = node_bounds(robot) if cfg.motion_bounds else None
+    _WORKER["bounds"] = bounds
     _WORKER["cfg"] = cfg
     _WORKER["report"] = report
 

@@ -55,18 +55,22 @@ def _lockstep(cfg: BenchConfig, goals: list[np.ndarray], tracking: str, start: s
     import torch
 
     from cvmpc_ros.control.factory import make_controller
+    from cvmpc_ros.control.motion_bounds import bounds_costs
     from cvmpc_ros.evaluation.runner import node_bounds
     from cvmpc_ros.evaluation.sequence import run_goal_sequence
     from cvmpc_ros.objects import load_object
+    from cvmpc_ros.robot.model import build_robot_model
     from sim_bridge.simulator import Simulator
 
     torch.set_num_threads(cfg.torch_threads)
     obj = load_object(cfg.object)
-    ctl = make_controller(cfg.controller, obj, robot=cfg.robot)
+    robot = build_robot_model(cfg.robot)
+    bounds = node_bounds(robot)  # the controller node's, as in real time (the check and the cost)
+    ctl = make_controller(cfg.controller, obj, panda=robot, extra_costs=bounds_costs(bounds))
     sim = Simulator(obj, robot=cfg.robot, tracking=tracking)
     return run_goal_sequence(ctl, sim, obj, goals, start=start, seed=ctl.mppi.config.seed,
                              time_limit_per_goal=cfg.goal_timeout, settle_steps=cfg.settle_steps,
-                             bounds=node_bounds(ctl.panda))  # the controller node's, as in real time
+                             bounds=bounds)
 
 
 def run(args: argparse.Namespace) -> int:
