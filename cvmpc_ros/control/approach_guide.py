@@ -134,21 +134,21 @@ class ApproachGuide:
         acts = np.empty((H, nq))
         qs = np.empty((H + 1, nq))
         qs[0] = q_h
+        w_ref = np.zeros(3)  # [rad/s] the levelling rate
         for h in range(H):
             if h:
                 p, R, J = self.pose_jacobian(q_h)
-            n = R[:, 2]
             jw = J * self.w[:, None]
-            pinv = jw.T @ np.linalg.inv(jw @ jw.T + self.damp)  # (nq, 6)
             to = g - p
-            d = float(np.linalg.norm(to))
+            d = math.sqrt(to @ to)
             v_ref = to * (self.goal.speed_at(d) / (d + 1e-9))
-            w_ref = np.array([n[1], -n[0], 0.0]) / tau_l  # n x z
+            w_ref[0], w_ref[1] = R[1, 2] / tau_l, -R[0, 2] / tau_l  # n x z, n = R e_z
             dv, dw = v_ref - xi[:3], w_ref - xi[3:]
             xi[:3] += dv * min(1.0, self.rate_lin[h] / (math.sqrt(dv @ dv) + 1e-12))
             xi[3:] += dw * min(1.0, self.rate_ang[h] / (math.sqrt(dw @ dw) + 1e-12))
-            self_motion = v_h - pinv @ (jw @ v_h)
-            dq_target = pinv @ (self.w * xi) + self_motion * self.null_keep[h]
+            # pinv (W xi) + keep * (v - pinv jw v), pinv = jw^T (jw jw^T + damp)^-1: one 6 x 6 solve
+            keep = self.null_keep[h]
+            dq_target = keep * v_h + jw.T @ np.linalg.solve(jw @ jw.T + self.damp, self.w * xi - keep * (jw @ v_h))
             dt = self.dts[h]
             # the knot acceleration of the step's mean slope to dq_target (the exact trapezoid inverse,
             # 2 (dq_target - dq) / dt - a_prev, rings at the knot rate from any start acceleration;
