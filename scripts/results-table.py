@@ -158,7 +158,9 @@ def realtime() -> None:
               f"| {worst[0]:.1f} / {worst[1]:.1f} mm | {lost[0]} / {lost[1]} | {per['p95_ms']:.2f} ms "
               f"| {100 * per['share_over_limit']:.1f} % "
               f"| {per['max_ms']:.0f} ms | {r['bridge'].get('rejected', '?')} "
-              f"| {r['controller_step_ms_median']:.1f} / {r['controller_step_ms_p95']:.1f} ms |")
+              f"| {r['controller_step_ms_median']:.1f} / {r['controller_step_ms_p95']:.1f} ms"
+              + (" (CPU shared: other processes " f"{r['cpu_share'].get('other_processes', 0.0):.2f} cores)"
+                 if r.get("machine_shared") else "") + " |")
 
 
 def sequence() -> None:

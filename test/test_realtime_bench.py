@@ -16,7 +16,15 @@ import pytest
 
 from cvmpc_ros.errors import InputError
 from cvmpc_ros.evaluation.realtime import BenchConfig, BenchLog, cpu_split, node_commands
-from cvmpc_ros.evaluation.realtime_report import build_result, goal_entries, goal_line, header_line, report_lines
+from cvmpc_ros.evaluation.realtime_report import (
+    SHARED_CPU_CORES,
+    build_result,
+    goal_entries,
+    goal_line,
+    header_line,
+    machine_shared,
+    report_lines,
+)
 from cvmpc_ros.robot.model import build_robot_model
 
 PERIOD = 0.02  # [s]
@@ -184,6 +192,12 @@ def test_periods_windows_and_counters_of_the_measured_window(panda: Any) -> None
     assert "[OK: target p95 <= 22 ms]" in text and "1 rejected (last: x)" in text and "250 dropped" in text
     assert "largest slip since the reset 2.00 mm" in text and "lockstep" not in text.split("\n")[1]
     assert "on panda" in header_line(cfg) and "command_relay" in header_line(cfg)
+    assert result["machine_shared"] is False and "WARNING" not in text
+    shared = {**result, "cpu_share": {"controller": 0.9, "other_processes": 0.4}}
+    shared["machine_shared"] = machine_shared(shared["cpu_share"])
+    assert shared["machine_shared"] is True
+    assert "WARNING: other processes took 0.40 cores" in "\n".join(report_lines(shared))
+    assert not machine_shared({"other_processes": SHARED_CPU_CORES - 0.01})
 
 
 def test_goal_entries_set_real_time_beside_lockstep(panda: Any) -> None:

@@ -78,9 +78,20 @@ def build_result(cfg: BenchConfig, *, tracking: str, start: str, wall: float, go
                            if i == 0 or d.get("status") != c_diag[i - 1][1].get("status")],
         "bridge": bridge,
         **machine,
+        "machine_shared": machine_shared(machine.get("cpu_share", {})),
         "torch_threads": cfg.torch_threads,
         "cpu_pinning": pinning,
     }
+
+
+#: [cores] other processes' CPU use during a run above which its timing figures are not the
+#: controller's alone (the bench's own processes: controller, sim_bridge, relay, bench)
+SHARED_CPU_CORES = 0.15
+
+
+def machine_shared(cpu_share: dict[str, float]) -> bool:
+    """Whether other processes took at least :data:`SHARED_CPU_CORES` of the CPU during the run."""
+    return float(cpu_share.get("other_processes", 0.0)) >= SHARED_CPU_CORES
 
 
 def header_line(cfg: BenchConfig) -> str:
@@ -163,6 +174,10 @@ def report_lines(r: dict[str, Any]) -> list[str]:
     c = r["cpu_share"]
     out.append("  CPU [cores]: " + ", ".join(f"{k} {v:.2f}" for k, v in c.items()) + f" of {r['cpu_count']}; load "
                f"average {r['loadavg_before'][0]:.2f} before, {r['loadavg_after'][0]:.2f} after")
+    if r.get("machine_shared"):
+        out.append(f"  WARNING: other processes took {c.get('other_processes', 0.0):.2f} cores during the run: the "
+                   f"periods and steps above are not this controller's alone; rerun on an idle machine for them "
+                   f"(the goals and slips stand)")
     return out
 
 
