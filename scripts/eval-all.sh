@@ -4,7 +4,7 @@
 # franka_pid tracking.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
-for s in eval-baselines eval-cvmpc eval-heldout eval-left eval-pessimism eval-tracking eval-fr3; do
+for s in eval-baselines eval-cvmpc eval-heldout eval-left eval-sequence eval-pessimism eval-tracking eval-fr3; do
   echo "== scripts/$s.sh ($(date +%H:%M:%S))"
   "scripts/$s.sh"
 done

@@ -183,7 +183,7 @@ def test_braking_tail_from_a_knot_accelerating_past_its_fractions_keeps_the_hard
         for _ in range(6):
             v0 = rng.uniform(-0.8, 0.8, 7) * f
             a0 = 0.9 * hard_a * rng.choice([-1.0, 1.0], 7)
-            q, v, a = tail(q0, v0, a0)
+            _, v, a = tail(q0, v0, a0)
             assert not tail.last_feasible and not np.any(v[-1])
             assert np.all(np.abs(a) <= hard_a + 1e-9), (f, np.abs(a).max(0) / hard_a)
 
