@@ -178,6 +178,14 @@ def test_tiny_study_runs_and_report_regenerates(tmp_path: Path, capsys: pytest.C
     assert "## Tiny study" in md and "**Paper (Fig. 0):** A beats B" in md and "| 95.0 |" in md
     assert f"`{d['command']}`" in md and "| mpc-goal | 2 |" in md and "(study/tiny.png)" in md
     assert "Paired on the same goals" in md
+    # what ran it: this checkout's commit (whether it had uncommitted changes), and when
+    import subprocess
+
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                          cwd=Path(__file__).parent).stdout.strip()
+    prov = d["provenance"]
+    assert prov["commit"] == head and isinstance(prov["dirty"], bool) and len(prov["date"]) == 10
+    assert (f"Run on commit `{head[:10]}`" if head else "outside a git checkout") in md
     assert "## Not run yet" in md and "| `cvmpc study baselines` |" in md  # shipped studies without a JSON
     # the page comes from the JSONs alone
     (docs / "study.md").unlink()

@@ -263,6 +263,26 @@ def study_command(name: str, episodes_scale: float) -> str:
     return f"cvmpc study {name}" + ("" if episodes_scale == 1.0 else f" --episodes-scale {episodes_scale:g}")
 
 
+def provenance() -> dict[str, Any]:
+    """What code ran a study: the git commit of the package's checkout (``''`` outside one), whether
+    tracked files differed from it, and the UTC date."""
+    import datetime
+    import subprocess
+
+    root = Path(__file__).resolve().parents[2]
+
+    def git(*args: str) -> str:
+        try:
+            return subprocess.run(["git", "-C", str(root), *args], capture_output=True, text=True,
+                                  check=True, timeout=10).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            return ""
+
+    commit = git("rev-parse", "HEAD")
+    return {"commit": commit, "dirty": bool(commit) and bool(git("status", "--porcelain", "--untracked-files=no")),
+            "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")}
+
+
 def run_study(study: Study, *, docs: str | Path = "docs", work: str | Path = "out/study", workers: int = 1,
               use_ray: bool = False, ray_address: str | None = None, episodes_scale: float = 1.0,
               on_episode: Callable[[Any, int, EpisodeResult], None] | None = None,
@@ -299,6 +319,7 @@ def run_study(study: Study, *, docs: str | Path = "docs", work: str | Path = "ou
         "sweeps": {s: {"keys": list(spec.keys), "figure": figures[s], "cells": results[s]}
                    for s, spec in study.sweeps},
         "comparisons": comparisons(study, results),
+        "provenance": provenance(),
     }
     path = docs / "study" / f"{study.name}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -394,9 +415,14 @@ def study_markdown(d: Mapping[str, Any], claims: Sequence[str] = ()) -> list[str
     if paper.get("note"):
         src = f" ({paper['source']})" if paper.get("source") else ""
         lines += [f"**Paper{src}:** {paper['note']}", ""]
+    prov = d.get("provenance")
+    ran = (f" Run on commit `{prov['commit'][:10]}`{' (with uncommitted changes)' if prov.get('dirty') else ''}, "
+           f"{prov['date']}." if prov and prov.get("commit") else
+           f" Run on {prov['date']}, outside a git checkout." if prov else
+           " Run before studies recorded their commit (session 8 or earlier).")
     lines += [f"Made by `{d['command']}` from `{d['spec']}`"
               + ("" if d.get("episodes_scale", 1.0) == 1.0 else
-                 f" — **episodes scaled by {d['episodes_scale']:g}: not the paper's counts**") + ".", ""]
+                 f" — **episodes scaled by {d['episodes_scale']:g}: not the paper's counts**") + "." + ran, ""]
     if claims:
         lines += ["### Claims", "", *claims]
         if len(d["sweeps"]) == 1:
