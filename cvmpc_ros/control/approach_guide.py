@@ -4,8 +4,9 @@ Near the goal the sampling optimizer is slow to close the last centimetres: its 
 Gaussian in joint space around a mean that has slowed early, and the tray arrives leaning by a
 few degrees that it then re-levels slowly (docs/agile-motion.md, session 8). This guide is the
 motion the cost asks for, proposed in place of the longest stop among the guide particles
-(``mppi.guide_particles``; off in every shipped controller, docs/agile-motion.md session 8 says
-why): within ``radius`` of the goal, the tray twist xi = [v; w] moves from its current value towards
+(``mppi.guide_particles``; on in every shipped controller through ``_base.yaml``, made safe in
+session 9 by the checks below): within ``radius`` of the goal, the tray twist xi = [v; w] moves
+from its current value towards
 
     v_ref = (goal - p) / d * min(approach_speed, sqrt(2 a d), d / tau)   (the goal cost's profile),
     w_ref = (n x z) / level_time_constant                                (turning the normal n up),
