@@ -293,6 +293,7 @@ def run_study(study: Study, *, docs: str | Path = "docs", work: str | Path = "ou
     and regenerate ``docs/study.md``. Returns the JSON's path."""
     from cvmpc_ros.evaluation.sweep_plot import plot_sweep
 
+    ran = provenance()  # at the start: the code that runs the cells (those resumed from WORK may be older)
     docs = Path(docs)
     tag = study.name if episodes_scale == 1.0 else f"{study.name}-x{episodes_scale:g}"
     work = Path(work)
@@ -319,7 +320,7 @@ def run_study(study: Study, *, docs: str | Path = "docs", work: str | Path = "ou
         "sweeps": {s: {"keys": list(spec.keys), "figure": figures[s], "cells": results[s]}
                    for s, spec in study.sweeps},
         "comparisons": comparisons(study, results),
-        "provenance": provenance(),
+        "provenance": ran,
     }
     path = docs / "study" / f"{study.name}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
