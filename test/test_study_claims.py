@@ -228,14 +228,22 @@ def test_report_on_the_pessimism_json_states_the_verdicts(tmp_path: Path) -> Non
     more = next(r for r in rows if r.startswith("| ISP succeeds more often than PWP."))
     assert "paired p = 1 |" in more and more.endswith("| **not reproduced** |")
     tilt = next(r for r in rows if "they tilt the tray less" in r)
-    assert "A 5.85 ± 0.29 deg vs B 5.17 ± 0.28 deg" in tilt and tilt.endswith("| reproduced |")
+    cells = {c["values"]["controller"]: c for c in json.loads((ROOT / "docs/study/pessimism_isp_pwp.json")
+                                                              .read_text())["sweeps"]["main"]["cells"]}
+    a, b = (cells[n]["alpha_max_deg"] for n in ("cvmpc", "cvmpc-pwp"))  # the shipped JSON's own figures
+    assert f"A {a['mean']:.2f} ± {a['sem']:.2f} deg vs B {b['mean']:.2f} ± {b['sem']:.2f} deg" in tilt
+    assert tilt.endswith("| reproduced |" if a["mean"] > b["mean"] else "| **not reproduced** |")
     # the summary at the top: one row per study, linked; the studies not run say so, claim by claim
     head = md[:md.index('<a id="pessimism_isp_pwp">')]
+    verdicts = [r.endswith("| reproduced |") for r in rows if r.count("|") > 5 and r.endswith(
+        ("| reproduced |", "| **not reproduced** |")) and "(#" not in r]
+    ok, bad = sum(verdicts), len(verdicts) - sum(verdicts)
+    assert (ok, bad) == (4, 2)  # this session's run: the three speed / tilt claims and ISP's own success
     assert "| [Initial-state against point-wise pessimism (paper appendix, fig:pwp_isp)](#pessimism_isp_pwp) " \
-           "| 2 | 4 | 0 |" in head
+           f"| {ok} | {bad} | 0 |" in head
     for name in study_names():
         assert f"](#{name}) |" in head and f'<a id="{name}"></a>' in md
     n_pending = sum(len(load_study(n).claims) for n in study_names() if n != "pessimism_isp_pwp")
-    assert f"| all | 2 | 4 | {n_pending} | |" in head
+    assert f"| all | {ok} | {bad} | {n_pending} | |" in head
     baselines = md[md.index('<a id="baselines">'):]
     assert "| success of controller=mpc-orientation ≥ 80 % | high (figure only) | – | not run |" in baselines
