@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
 
     from cvmpc_ros.control.factory import make_controller
     from cvmpc_ros.errors import InputError
-    from cvmpc_ros.evaluation.runner import SEQUENCE_SEED_STRIDE, EvalConfig, evaluate, evaluate_sequences
+    from cvmpc_ros.evaluation.runner import SEED_STRIDE, EvalConfig, evaluate, evaluate_sequences
     from cvmpc_ros.objects import load_object
 
     if args.episodes < 1:
@@ -109,8 +109,8 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"--sequence must be >= 2 (goals per sequence), not {m}")
         if args.seed < 0:
             raise InputError(f"--seed must be >= 0 with --sequence, not {args.seed}")
-        if math.ceil(args.episodes / m) > SEQUENCE_SEED_STRIDE:
-            raise InputError(f"--episodes / --sequence must be at most {SEQUENCE_SEED_STRIDE} sequences")
+        if math.ceil(args.episodes / m) > SEED_STRIDE:
+            raise InputError(f"--episodes / --sequence must be at most {SEED_STRIDE} sequences")
     # Fail fast on a bad name/object/config, before any worker starts.
     obj = load_object(args.object)
     make_controller(args.controller, obj, mu=args.mu, model=args.model, lam=args.lam, members=args.members,

@@ -44,6 +44,11 @@ class EvalConfig:
     motion_bounds: bool = True
 
 
+#: episode i's MPC noise seed is ``seed * SEED_STRIDE + i``, goal sequence k's seed (goals and noise)
+#: ``seed * SEED_STRIDE + k``: distinct for every (seed >= 0, i or k < SEED_STRIDE)
+SEED_STRIDE = 100_003
+
+
 def node_bounds(robot: Any) -> Any:
     """The motion bounds the controller node runs with by default — those of config/controller.yaml
     (its box margin, table height and clearance, cost weight, collision file) — for a robot model
@@ -134,7 +139,7 @@ def _run_one(args: tuple[int, list[float]]) -> tuple[int, EpisodeResult]:
     i, goal = args
     cfg: EvalConfig = _WORKER["cfg"]  # type: ignore[assignment]
     res = run_episode(_WORKER["ctrl"], _WORKER["sim"], _WORKER["obj"], np.array(goal),  # type: ignore[arg-type]
-                      start=cfg.start, seed=cfg.seed * 100_003 + i, time_limit=cfg.time_limit,
+                      start=cfg.start, seed=cfg.seed * SEED_STRIDE + i, time_limit=cfg.time_limit,
                       keep_trace=i < cfg.trace_episodes, bounds=_WORKER["bounds"])  # type: ignore[arg-type]
     return i, res
 
@@ -218,19 +223,14 @@ def eval_summary(cfg: EvalConfig, episodes: list[EpisodeResult], *, sequence_len
 
 # --- goal sequences (cvmpc eval --sequence M) ----------------------------------------------------
 
-#: the seeds of goal sequence k are ``seed * SEQUENCE_SEED_STRIDE + k`` (as episode i's MPC noise
-#: seed is ``seed * 100_003 + i``): distinct for every (seed >= 0, k < SEQUENCE_SEED_STRIDE)
-SEQUENCE_SEED_STRIDE = 100_003
-
-
 def sequence_seed(seed: int, k: int) -> int:
     """The seed of goal sequence ``k`` of ``cvmpc eval --seed SEED --sequence M``:
-    ``seed * 100_003 + k``. It draws the sequence's goals
+    ``seed * SEED_STRIDE + k``. It draws the sequence's goals
     (:func:`~cvmpc_ros.evaluation.sequence.sequence_goals`) and seeds the MPC noise at each of its
     goals (as ``run_episode``'s seed does)."""
-    if seed < 0 or not 0 <= k < SEQUENCE_SEED_STRIDE:
-        raise ValueError(f"sequence_seed: seed {seed} must be >= 0 and k {k} in [0, {SEQUENCE_SEED_STRIDE})")
-    return seed * SEQUENCE_SEED_STRIDE + k
+    if seed < 0 or not 0 <= k < SEED_STRIDE:
+        raise ValueError(f"sequence_seed: seed {seed} must be >= 0 and k {k} in [0, {SEED_STRIDE})")
+    return seed * SEED_STRIDE + k
 
 
 def sequence_jobs(cfg: EvalConfig, length: int) -> list[tuple[int, int, list[list[float]]]]:

@@ -36,7 +36,7 @@ class RobotModel:
     model: pin.Model
     tray_frame_id: int
     config: RobotConfig
-    #: per-thread pin.Data of :meth:`tray_states` (not copied, not pickled, not compared)
+    #: per-thread pin.Data of :meth:`tray_states` and :meth:`tray_pose_jacobian` (not copied, not pickled, not compared)
     _scratch: threading.local = field(default_factory=threading.local, init=False, repr=False, compare=False)
 
     def __getstate__(self) -> dict[str, Any]:
@@ -87,12 +87,17 @@ class RobotModel:
             "J": np.array(jac),
         }
 
-    def tray_pose_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The tray pose and Jacobian of one configuration q (nq,): p (3,) [m], R (3, 3), J (6, nq)
-        [linear; angular], world-aligned; a per-thread pin.Data reused (a few microseconds a call)."""
+    def _data(self) -> Any:
+        """This thread's pin.Data of the model (created on its first use, then reused)."""
         data = getattr(self._scratch, "data", None)
         if data is None:
             data = self._scratch.data = self.model.createData()
+        return data
+
+    def tray_pose_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tray pose and Jacobian of one configuration q (nq,): p (3,) [m], R (3, 3), J (6, nq)
+        [linear; angular], world-aligned; a per-thread pin.Data reused (a few microseconds a call)."""
+        data = self._data()
         q = np.ascontiguousarray(q, dtype=np.float64)
         pin.forwardKinematics(self.model, data, q)
         oMf = pin.updateFramePlacement(self.model, data, self.tray_frame_id)
@@ -110,9 +115,7 @@ class RobotModel:
         m = len(q)
         p, v, w, a, alpha = (np.empty((m, 3)) for _ in range(5))
         R = np.empty((m, 3, 3))
-        data = getattr(self._scratch, "data", None)
-        if data is None:
-            data = self._scratch.data = self.model.createData()
+        data = self._data()
         model, fid = self.model, self.tray_frame_id
         frame = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         for i in range(m):
