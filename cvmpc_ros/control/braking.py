@@ -164,6 +164,7 @@ class BrakingTail:
         self._grid2 = {n: _hermite_basis(np.arange(1, 2 * n + 1) / (2 * n)) for n in self.ladder}
         self._grid1 = {n: tuple(np.ascontiguousarray(b[1::2]) for b in g) for n, g in self._grid2.items()}
 
+    @torch.inference_mode()
     def __call__(self, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The knots after (q0, v0, a0), one per period, the last at rest: (q, dq, ddq), each (n, nq).

@@ -387,6 +387,7 @@ class ValueEnsemble(nn.Module):
         g = max(1, min(M, round(TILE_FLOATS / (width * c))))
         return g, c
 
+    @torch.inference_mode()  # also in a pool thread: the caller's inference tensors are written
     def _run(self, pk: _Packed, xa: torch.Tensor, out: torch.Tensor, k0: int, k1: int, g: int, c: int) -> None:
         """Members ``k0..k1-1`` of all columns of ``xa`` into ``out[k0:k1]`` ``(n, 1, B)``, tile by tile.
 

@@ -389,6 +389,7 @@ class MPPI:
         self.reset()
 
     # --- state ------------------------------------------------------------------------------
+    @torch.inference_mode()
     def reset(self, seed: int | None = None) -> None:
         """Back to the initial policy: zero mean (clamped to bounds), ``init_std``, kept = mean.
 
@@ -408,6 +409,7 @@ class MPPI:
         """``(nu,)`` current policy standard deviation (action units)."""
         return self.var.sqrt()
 
+    @torch.inference_mode()
     def set_mean(self, actions: torch.Tensor) -> None:
         """Set the mean sequence to ``actions`` ``(H, nu)`` (clamped), e.g. from a known plan.
 
@@ -426,6 +428,7 @@ class MPPI:
         """``(nu,)`` the first action of the mean sequence (a copy)."""
         return self.mean[0].clone()
 
+    @torch.inference_mode()
     def shift(self, steps: int = 1) -> None:
         """Warm start: move the mean (and kept sequences) ``steps`` control steps forward.
 
@@ -500,6 +503,7 @@ class MPPI:
         mean_j = torch.where(finite, total, torch.zeros_like(total)).sum() / n_fin.clamp_min(1.0)
         return torch.stack([best_j.to(self.dtype), mean_j, ess, entropy, n_fin])
 
+    @torch.inference_mode()
     def optimize(self, state: Any) -> tuple[torch.Tensor, dict[str, float]]:
         """Run ``config.iterations`` MPPI iterations at ``state``.
 
