@@ -37,6 +37,7 @@ import numpy as np
 import torch
 
 from cvmpc_ros.control.trajectory import RolloutTrajectory
+from cvmpc_ros.control.vector_ops import norm
 from cvmpc_ros.control.workspace import Workspace
 from cvmpc_ros.robot.collision_spheres import Sphere, SphereKinematics
 from cvmpc_ros.robot.model import PandaModel
@@ -155,13 +156,15 @@ class BoundsCost:
 
     def __call__(self, traj: RolloutTrajectory) -> torch.Tensor:
         p, R, v = traj.tray.p, traj.tray.R, traj.tray.v  # (N, H, 3), (N, H, 3, 3), (N, H, 3)
-        stop = p + v * (torch.linalg.vector_norm(v, dim=-1, keepdim=True) * self.half_inv_a)
+        stop = p + v * (norm(v).unsqueeze(-1) * self.half_inv_a)  # (vector_norm: 30x slower here)
         out = torch.relu(self.lo - p) + torch.relu(p - self.hi)  # (N, H, 3) per axis
         ref = out[:, :1]  # the first state's
         out_stop = torch.relu(self.lo - stop) + torch.relu(stop - self.hi)
         cost = torch.relu(out - ref).square().sum(-1) + torch.relu(out_stop - ref).square().sum(-1)
         if self.c.shape[0]:
-            z = p[..., 2:3] + R[..., 2, :] @ self.c.T  # (N, H, T) world z of the tray spheres
+            # (N, H, T) world z of the tray spheres: one (N H, 3) @ (3, T) product, not N batched ones
+            Rz = R[..., 2, :]
+            z = p[..., 2:3] + (Rz.reshape(-1, 3) @ self.c.T).reshape(*Rz.shape[:-1], -1)
             depth = torch.relu(self.floor - z)
             cost = cost + torch.relu(depth - depth[:, :1]).amax(-1).square()
         return self.weight * cost
