@@ -186,6 +186,9 @@ def test_tiny_study_runs_and_report_regenerates(tmp_path: Path, capsys: pytest.C
     prov = d["provenance"]
     assert prov["commit"] == head and isinstance(prov["dirty"], bool) and len(prov["date"]) == 10
     assert (f"Run on commit `{head[:10]}`" if head else "outside a git checkout") in md
+    # how long it took, and that none of its cells came from an earlier run
+    assert prov["wall_s"] > 0.0 and (prov["cells_run"], prov["cells_resumed"]) == (2, 0)
+    assert f", in {prov['wall_s'] / 60.0:.0f} min." in md
     assert "## Not run yet" in md and "| `cvmpc study baselines` |" in md  # shipped studies without a JSON
     # the page comes from the JSONs alone
     (docs / "study.md").unlink()
@@ -195,6 +198,9 @@ def test_tiny_study_runs_and_report_regenerates(tmp_path: Path, capsys: pytest.C
     capsys.readouterr()
     assert cvmpc(["study", str(spec), "--docs", str(docs), "--work", str(work)]) == 0
     assert "episode " not in capsys.readouterr().out
+    prov = json.loads((docs / "study" / "tiny.json").read_text())["provenance"]
+    assert (prov["cells_run"], prov["cells_resumed"]) == (0, 2)
+    assert "(2 of 2 cells resumed from an earlier run)" in (docs / "study.md").read_text()
     # scaled episodes go to their own cells and say so
     assert cvmpc(["study", str(spec), "--docs", str(docs), "--work", str(work), "--episodes-scale", "0.5"]) == 0
     assert (work / "tiny-x0.5" / "main" / "controller=mpc-goal.json").is_file()

@@ -283,6 +283,18 @@ def provenance() -> dict[str, Any]:
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d")}
 
 
+def _took(prov: Mapping[str, Any]) -> str:
+    """', in 12 min (3 of 9 cells resumed)': a study's wall time as its JSON recorded it ('' where it did
+    not: run before studies recorded it). Resumed cells and cached models make a run shorter than a
+    fresh one."""
+    if "wall_s" not in prov:
+        return ""
+    resumed = int(prov.get("cells_resumed", 0))
+    cells = resumed + int(prov.get("cells_run", 0))
+    return (f", in {float(prov['wall_s']) / 60.0:.0f} min"
+            + (f" ({resumed} of {cells} cells resumed from an earlier run)" if resumed else ""))
+
+
 def run_study(study: Study, *, docs: str | Path = "docs", work: str | Path = "out/study", workers: int = 1,
               use_ray: bool = False, ray_address: str | None = None, episodes_scale: float = 1.0,
               on_episode: Callable[[Any, int, EpisodeResult], None] | None = None,
@@ -293,7 +305,11 @@ def run_study(study: Study, *, docs: str | Path = "docs", work: str | Path = "ou
     and regenerate ``docs/study.md``. Returns the JSON's path."""
     from cvmpc_ros.evaluation.sweep_plot import plot_sweep
 
+    import time
+
     ran = provenance()  # at the start: the code that runs the cells (those resumed from WORK may be older)
+    t_start = time.monotonic()
+    n_ran = n_resumed = 0
     docs = Path(docs)
     tag = study.name if episodes_scale == 1.0 else f"{study.name}-x{episodes_scale:g}"
     work = Path(work)
@@ -304,6 +320,8 @@ def run_study(study: Study, *, docs: str | Path = "docs", work: str | Path = "ou
         res = run_sweep(spec, work / tag / sname, workers=workers, use_ray=use_ray, ray_address=ray_address,
                         cache=work / "_cache", on_episode=on_episode, on_cell=on_cell, log=log)
         results[sname] = [_cell_json(o) for o in res.outcomes]
+        n_ran += len(res.ran)
+        n_resumed += len(res.outcomes) - len(res.ran)
         for line in summary_table(res):
             log(line)
         fig = docs / "study" / (f"{study.name}.png" if len(study.sweeps) == 1 else f"{study.name}-{sname}.png")
@@ -320,7 +338,8 @@ def run_study(study: Study, *, docs: str | Path = "docs", work: str | Path = "ou
         "sweeps": {s: {"keys": list(spec.keys), "figure": figures[s], "cells": results[s]}
                    for s, spec in study.sweeps},
         "comparisons": comparisons(study, results),
-        "provenance": ran,
+        "provenance": {**ran, "wall_s": round(time.monotonic() - t_start, 1), "cells_run": n_ran,
+                       "cells_resumed": n_resumed},
     }
     path = docs / "study" / f"{study.name}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -418,7 +437,7 @@ def study_markdown(d: Mapping[str, Any], claims: Sequence[str] = ()) -> list[str
         lines += [f"**Paper{src}:** {paper['note']}", ""]
     prov = d.get("provenance")
     ran = (f" Run on commit `{prov['commit'][:10]}`{' (with uncommitted changes)' if prov.get('dirty') else ''}, "
-           f"{prov['date']}." if prov and prov.get("commit") else
+           f"{prov['date']}{_took(prov)}." if prov and prov.get("commit") else
            f" Run on {prov['date']}, outside a git checkout." if prov else
            " Run before studies recorded their commit (session 8 or earlier).")
     lines += [f"Made by `{d['command']}` from `{d['spec']}`"
