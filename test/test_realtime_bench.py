@@ -140,7 +140,12 @@ def test_halted_timeout_and_slips(panda: Any) -> None:
     run2 = log.start_goal(tray, panda, now=11.0)
     log.on_diagnostics("controller", {"status": "moving"}, 11.1)
     assert not log.goal_over(20.9, timeout=10.0)
+    q_far = _q + 0.1
+    log.on_joint_state(1.5, q_far, np.zeros(7))  # where the arm is when the goal times out
     assert log.goal_over(21.01, timeout=10.0) and run2.outcome == "timeout"
+    assert run2.q_start == pytest.approx(list(_q)) and run2.q_end == pytest.approx(list(q_far))
+    entry = goal_entries([run2], [])[0]["realtime"]  # in the JSON: the configuration to rerun it from
+    assert entry["q_start"] == run2.q_start and entry["q_end"] == run2.q_end
     assert [r.outcome for r in log.runs] == ["halted-limit", "timeout"]
     assert "mm away" in goal_line(1, 2, run2)
 

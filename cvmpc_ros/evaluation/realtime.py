@@ -228,6 +228,8 @@ class GoalRun:
     outcome: str = ""  #: 'reached', 'timeout' or a halted status
     duration_s: float = 0.0  #: [s] wall time until the next goal was sent
     statuses: list[str] = field(default_factory=list)
+    q_start: list[float] = field(default_factory=list)  #: [rad] the newest joint state when sent
+    q_end: list[float] = field(default_factory=list)  #: [rad] the newest joint state when over
 
     @property
     def time_s(self) -> float | None:
@@ -317,7 +319,8 @@ class BenchLog:
         watch = GoalWatch(np.array(gl), panda, t_start=self.js[0], p_start=self.obj_pose[1].copy(),
                           period=period, clock_start=clock_start, settle_steps=settle_steps)
         slip0 = self.slips[-1][1] if self.slips else 0.0
-        self.current = GoalRun(goal=gl, watch=watch, t_wall=now, slip0=slip0, slip_scalar_max=slip0)
+        self.current = GoalRun(goal=gl, watch=watch, t_wall=now, slip0=slip0, slip_scalar_max=slip0,
+                               q_start=[float(x) for x in self.js[1]])
         return self.current
 
     def goal_over(self, now: float, timeout: float) -> bool:
@@ -339,6 +342,8 @@ class BenchLog:
         if not g.outcome:
             return False
         g.duration_s = age
+        if self.js is not None:  # where the arm was (a goal not reached: the configuration to start from)
+            g.q_end = [float(x) for x in self.js[1]]
         self.runs.append(g)
         self.current = None
         return True

@@ -19,7 +19,8 @@ def goal_entries(runs: Sequence[GoalRun], lock: Sequence[Any]) -> list[dict[str,
         rt = {"outcome": rg.outcome, "reached": rg.outcome == "reached", "time_s": rg.time_s,
               "status_reached_s": rg.status_reached_s, "duration_s": rg.duration_s,
               "slip_mm": w.slip_max * 1e3, "slip_scalar_increase_mm": (rg.slip_scalar_max - rg.slip0) * 1e3,
-              "final_distance_mm": w.dist * 1e3, "statuses": sorted(set(rg.statuses))}
+              "final_distance_mm": w.dist * 1e3, "statuses": sorted(set(rg.statuses)),
+              "q_start": rg.q_start, "q_end": rg.q_end}
         entry: dict[str, Any] = {"goal": rg.goal, "realtime": rt}
         if lock:
             ls = lock[i]

@@ -303,9 +303,9 @@ def run_study(study: Study, *, docs: str | Path = "docs", work: str | Path = "ou
     """Run every sweep of ``study`` (cells in ``work/NAME[-xF]/SWEEP/``, demonstrations and models
     shared by all studies in ``work/_cache/``), write ``docs/study/NAME.json`` and its figures,
     and regenerate ``docs/study.md``. Returns the JSON's path."""
-    from cvmpc_ros.evaluation.sweep_plot import plot_sweep
-
     import time
+
+    from cvmpc_ros.evaluation.sweep_plot import plot_sweep
 
     ran = provenance()  # at the start: the code that runs the cells (those resumed from WORK may be older)
     t_start = time.monotonic()
