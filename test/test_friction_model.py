@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from cvmpc_ros.control.friction import GRAVITY, FrictionConeModel, FrictionModelConfig
+from cvmpc_ros.control.vector_ops import rotate_back
 from cvmpc_ros.objects import load_object
 from cvmpc_ros.robot.kinematics import TrayKinematics, TrayState
 
@@ -15,6 +16,19 @@ def _static(a: list[float], R: np.ndarray | None = None) -> TrayState:
     z = torch.zeros(3, dtype=torch.float64)
     Rt = torch.eye(3, dtype=torch.float64) if R is None else torch.tensor(R)
     return TrayState(p=z, R=Rt, v=z, w=z, a=torch.tensor(a, dtype=torch.float64), alpha=z)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_rotate_back_is_the_transposed_rotation_applied(dtype: torch.dtype) -> None:
+    """rotate_back(R, x) = R^T x for a batch, as the friction model's tray-frame motion needs it."""
+    g = torch.Generator().manual_seed(0)
+    A = torch.randn(50, 4, 3, 3, generator=g, dtype=torch.float64)
+    R = torch.linalg.qr(A).Q.to(dtype)  # (50, 4, 3, 3) orthonormal
+    x = torch.randn(50, 4, 3, generator=g, dtype=torch.float64).to(dtype)
+    got = rotate_back(R, x)
+    assert got.shape == x.shape and got.dtype == dtype
+    torch.testing.assert_close(got, (R.transpose(-1, -2) @ x.unsqueeze(-1)).squeeze(-1))
+    torch.testing.assert_close(torch.linalg.vector_norm(got, dim=-1), torch.linalg.vector_norm(x, dim=-1))
 
 
 @pytest.mark.parametrize("mu", [0.2, 0.3, 0.5])

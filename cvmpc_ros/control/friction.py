@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from cvmpc_ros.control.vector_ops import norm
+from cvmpc_ros.control.vector_ops import norm, rotate_back
 from cvmpc_ros.objects import ObjectSpec
 from cvmpc_ros.robot.kinematics import TrayState
 from cvmpc_ros.yamlio import ranged
@@ -95,9 +95,9 @@ class FrictionConeModel:
         """(..., 6) [N, N m] contact wrench on the object, tray frame, about the CoM."""
         R = tray.R
         # Express the motion in the tray frame once, then everything is local.
-        a = _rotate_back(R, tray.a - self._g)  # a - g, tray frame
-        w = _rotate_back(R, tray.w)
-        al = _rotate_back(R, tray.alpha)
+        a = rotate_back(R, tray.a - self._g)  # a - g, tray frame
+        w = rotate_back(R, tray.w)
+        al = rotate_back(R, tray.alpha)
         c = self._com.expand_as(w)
         wc = torch.linalg.cross(w, c, dim=-1)
         a_c = a + torch.linalg.cross(al, c, dim=-1) + torch.linalg.cross(w, wc, dim=-1)
@@ -135,10 +135,3 @@ class FrictionConeModel:
         fn = F[..., 2]
         v = torch.relu(ft - self.mu * fn) + torch.relu(-fn)
         return v.sum(-1) / self.weight
-
-
-def _rotate_back(R: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
-    """(..., 3) R^T x for rotations R (..., 3, 3) and vectors x (..., 3): three scaled rows of R,
-    the same sum in the same order as the batched (3, 3) @ (3, 1) product, at a third of its time
-    for 4000 float32 states on a CPU."""
-    return R[..., 0, :] * x[..., 0:1] + R[..., 1, :] * x[..., 1:2] + R[..., 2, :] * x[..., 2:3]
