@@ -342,8 +342,8 @@ class BenchLog:
         if not g.outcome:
             return False
         g.duration_s = age
-        if self.js is not None:  # where the arm was (a goal not reached: the configuration to start from)
-            g.q_end = [float(x) for x in self.js[1]]
+        assert self.js is not None  # start_goal needed one, and it is only ever replaced
+        g.q_end = [float(x) for x in self.js[1]]  # where the arm was (not reached: where to rerun it from)
         self.runs.append(g)
         self.current = None
         return True
