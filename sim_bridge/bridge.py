@@ -34,7 +34,7 @@ Modes (parameter ``sync``):
 Ground truth (``/sim/tray_pose``, ``/sim/object_pose``, ``/sim/slip``) is published once per control
 period, ``/sim/markers`` (tray, object, goal of the last ``/goal_pose``) at ``marker_rate``, and
 ``/diagnostics`` (the executor's counters: messages received, rejected with the last reason,
-replaced, command timeouts; real-time lag) at 1 Hz.
+replaced, command timeouts, the least time left at receipt; real-time lag) at 1 Hz.
 
 The stepping is :meth:`BridgeCore.step_sync` (lockstep) and :meth:`BridgeCore.tick` (real time,
 every tick of a :class:`Pacer`). Wall times are arguments, so all of this runs on a fake clock in
@@ -274,6 +274,7 @@ class BridgeCore:
                 "received": st.received, "rejected": st.rejected, "replaced": st.replaced,
                 "timeouts": st.timeouts, "ignored_before_reset": st.ignored,
                 "last_rejection": st.last_rejection,
+                "min_time_left_ms": st.min_time_left * 1e3 if math.isfinite(st.min_time_left) else "none",
                 "holding": self.jtc.holding, "lag_ms": self.lag_steps * self.h * 1e3,
                 "sim_time": f"{self.now():.3f}"}
 

@@ -168,6 +168,9 @@ class ExecutorStats:
     timeouts: int = 0  #: cmd_timeout expiries (the measured position was held)
     last_rejection: str = ""  #: reason of the last rejection
     ignored: int = 0  #: valid trajectories from before ``not_before`` (a simulator's reset)
+    #: [s] the least time a stamped trajectory had left at its receipt (its end, stamp + last
+    #: time_from_start, minus the receipt time; negative ones are rejected); inf before the first
+    min_time_left: float = math.inf
 
 
 def _hold(q: np.ndarray) -> JointTrajectory:
@@ -260,6 +263,8 @@ class TrajectoryExecutor:
             self.stats.ignored += 1
             return False
         self.stats.received += 1
+        if traj.stamp != 0.0:
+            self.stats.min_time_left = min(self.stats.min_time_left, traj.stamp + float(traj.times[-1]) - now)
         if self._pending is not None and self._pending.received:
             self.stats.replaced += 1
         self._pending = _Active(traj, received=True)

@@ -32,7 +32,8 @@ Publishes (robot-clock stamps from 1.0 s, reliable QoS depth 10):
   /sim/slip          std_msgs/Float64           object displacement on the tray since reset [m]
   /sim/markers       visualization_msgs/MarkerArray  tray, object and goal for RViz, frame 'world'
   /diagnostics       diagnostic_msgs/DiagnosticArray  trajectories received, rejected (and the
-                     last reason), replaced, command timeouts; 1 Hz
+                     last reason), replaced, command timeouts, the least time a stamped
+                     trajectory had left at its receipt (min_time_left_ms); 1 Hz
 Subscribes:
   joint_command      trajectory_msgs/JointTrajectory, executed as a JTC does: all 7 joints,
                      strictly increasing time_from_start, last point at rest, no effort; stamp

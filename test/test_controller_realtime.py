@@ -6,19 +6,20 @@ a controller that dies leaves the robot its planned, object-safe stop. This chec
 that over DDS, with the network emulated by ``command_relay`` (up to 8 ms of random delay, every
 5th message lost): three goals in sequence are each reached, with the object's slip per goal
 within 2 mm of the lockstep run of the same sequence (``run_goal_sequence``) and under 1 cm; the
-bridge (a Jazzy JTC) rejected nothing and every message the bridge got passes the independent JTC
-rules checker at its arrival; a controller killed mid-motion leaves the arm at rest within 3 s
+bridge (a Jazzy JTC) rejected nothing, none of its messages had expired at its receipt (the
+bridge's least slack, on its own clock) and every message the bridge got passes the independent
+JTC rules checker; a controller killed mid-motion leaves the arm at rest within 3 s
 with the object where it was. And Ctrl-C ends a running controller cleanly. Nothing is timed
 against a target (that is ``cvmpc bench-realtime``'s job); the machine may be busy.
 """
 
 from __future__ import annotations
 
+import math
 import signal
 import time
-from collections import deque
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 import numpy as np
 import pytest
@@ -111,13 +112,6 @@ def test_realtime_sequence_through_relay_matches_lockstep_and_killed_controller_
     kill_p: list[np.ndarray] = []  #: the object's position at the kill
     n_cmd = [0]
     rt_slips: list[float] = []
-    #: (the middleware's receipt time [ns], stamp [s]) of the newest joint states: the robot clock at
-    #: a command's receipt, whatever order this process's executor runs the callbacks in
-    js_rx: deque[tuple[int, float]] = deque(maxlen=500)
-
-    def robot_time_at(rx_ns: int) -> float:
-        rx, stamp = min(js_rx, key=lambda e: abs(e[0] - rx_ns))  # the joint state received nearest to it
-        return stamp + (rx_ns - rx) * 1e-9
     try:
         with ros_client(dom, "test_controller_realtime") as (node, ex):
             def on_diag(m: DiagnosticArray) -> None:
@@ -129,10 +123,9 @@ def test_realtime_sequence_through_relay_matches_lockstep_and_killed_controller_
                         if out is ctl_diag and watch and d["status"] == "reached" and diag_goal_is(d, watch[0].goal):
                             status_reached.append(watch[0])
 
-            def on_js(m: JointState, info: dict[str, Any]) -> None:
+            def on_js(m: JointState) -> None:
                 q, dq, stamp = joint_state_to_arrays(m, names)
                 js[:] = [(stamp, q, dq)]
-                js_rx.append((int(info["received_timestamp"]), stamp))
                 if watch:
                     watch[0].on_joint_state(stamp, q, dq)
 
@@ -144,17 +137,16 @@ def test_realtime_sequence_through_relay_matches_lockstep_and_killed_controller_
                 if after_kill:
                     after_kill.append(float(np.linalg.norm(p - kill_p[0])))
 
-            def on_command(m: JointTrajectory, info: dict[str, Any]) -> None:  # what the bridge gets (after the relay)
+            def on_command(m: JointTrajectory) -> None:  # what the bridge gets (after the relay)
                 n_cmd[0] += 1
-                if js_rx:  # judged at its receipt (a backlog in this process's executor is not the bridge's)
-                    now = robot_time_at(int(info["received_timestamp"]))
-                    bad.extend(f"message {n_cmd[0]}: {v}" for v in violations(m, names, now))
+                # every rule but expiry, which only the bridge can judge (at its own receipt: this
+                # process may get a message late when the CPU is busy); it reports its least slack
+                bad.extend(f"message {n_cmd[0]}: {v}" for v in violations(m, names, -math.inf))
 
             node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, 50)
-            # (a callback of two arguments gets the message info; rclpy's annotation knows only one)
-            node.create_subscription(JointState, "/joint_states", cast(Any, on_js), 50)
+            node.create_subscription(JointState, "/joint_states", on_js, 50)
             node.create_subscription(PoseStamped, "/sim/object_pose", on_object, 50)
-            node.create_subscription(JointTrajectory, "joint_command", cast(Any, on_command), 50)
+            node.create_subscription(JointTrajectory, "joint_command", on_command, 50)
             pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
             spin_until(ex, lambda: bool(ctl_diag and js and obj and bridge_diag) and pub.get_subscription_count() > 0
                        and n_cmd[0] > 10, 120.0, "the nodes up and commands through the relay", procs)
@@ -198,6 +190,8 @@ def test_realtime_sequence_through_relay_matches_lockstep_and_killed_controller_
             assert not bad, bad[:10]
             assert n_cmd[0] > 100
             assert int(b["rejected"]) == 0, b
+            # stamped (JTC start times), and none expired at the bridge's receipt, however late
+            assert float(b["min_time_left_ms"]) > 0.0, b
             assert int(r.get("dropped", "1")) > 0, r  # the relay did drop messages
             assert max(after_kill) < 0.002
             assert bridge.poll() is None and relay.poll() is None

@@ -504,3 +504,24 @@ def test_run_equals_n_updates(interp: bool) -> None:
     assert a.stats == b.stats and a.stats.timeouts >= 1
     for x, y in zip(a.desired, b.desired, strict=True):
         np.testing.assert_array_equal(x, y)
+
+
+def test_min_time_left_is_the_least_slack_of_stamped_receipts() -> None:
+    """``stats.min_time_left``: end (stamp + last time_from_start) minus receipt time, the least over
+    the accepted stamped trajectories; zero stamps (start on arrival) and rejections leave it."""
+    q0 = _rng(20).normal(0.0, 0.5, NQ)
+    ex = TrajectoryExecutor(CFG)
+    ex.reset(q0, 10.0)
+    assert ex.stats.min_time_left == math.inf
+    ex.receive(_traj(_rng(21), q0=q0), 10.0)  # stamp 0: no slack to judge
+    assert ex.stats.min_time_left == math.inf
+    t1 = _traj(_rng(22), m=6, stamp=10.0, q0=q0)  # ends at 10.12
+    ex.receive(t1, 10.05)
+    assert ex.stats.min_time_left == pytest.approx(0.07, abs=1e-12)
+    ex.receive(_traj(_rng(23), m=6, stamp=10.02, q0=q0), 10.03)  # 0.11 left: not less
+    assert ex.stats.min_time_left == pytest.approx(0.07, abs=1e-12)
+    with pytest.raises(TrajectoryRejected, match="ends in the past"):
+        ex.receive(t1, 10.2)
+    assert ex.stats.min_time_left == pytest.approx(0.07, abs=1e-12)
+    ex.receive(t1, 10.11)
+    assert ex.stats.min_time_left == pytest.approx(0.01, abs=1e-12)
