@@ -17,6 +17,10 @@ controller:
                                     #   trajectory's points lie on that 20 ms grid)
     sync: false                     # true: one message per joint state with a new stamp, no timer
                                     #   (lockstep with sim_bridge sync:=true; exact experiments)
+    step_budget: 0.016              # [s] real time: an MPPI iteration after a step's first runs only if
+                                    #   it is predicted to end within this of the step's start (a slow CPU
+                                    #   minute costs the plan an iteration, not the rate); 0: every
+                                    #   iteration. sync (and cvmpc eval) always run every iteration
     stale_timeout: 0.05             # [s] real time: no joint state of a new stamp for this long is
                                     #   stale: stop after the committed knots, status halted-stale-state
     receive_timeout: 1.0            # [s] sync: no answer to a command for this long is stale (the

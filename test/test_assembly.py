@@ -4,6 +4,7 @@ and the node's --help and start-up line, without a graph."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import pytest
 
@@ -48,14 +49,19 @@ def test_assemble_wires_bounds_into_loop_and_braking_tail() -> None:
     assert built.loop.planner.tail.bounds_excess is not None  # the tail keeps the same bounds
     assert built.loop.cfg.start_enabled is False and built.loop.cfg.halt_disables is True
     assert not built.loop.enabled and not built.model_ignored
-    off_cfg = ControllerNodeConfig(controller="mpc-goal", motion_bounds=False, model="some/dir")
+    off_cfg = ControllerNodeConfig(controller="mpc-goal", motion_bounds=False, model="some/dir", sync=True)
     off = assemble(off_cfg)
     assert off.bounds is None and off.loop.planner.tail.bounds_excess is None and off.model_ignored
     commit = built.controller.spec.rolling.commit_periods
     assert describe(cfg, built) == (
-        f"controller 'mpc-goal' believing 'cube', 50 Hz, stamps 'robot', commit {commit} periods, torch cpu x1; "
-        f"disabled until ~/enable true, limits x0.5, halt disables, motion bounds on (table z 0 m + 0.02 m)")
-    assert describe(dataclasses.replace(off_cfg, sync=True, mu=0.4, stamp="zero"), off) == (
+        f"controller 'mpc-goal' believing 'cube', 50 Hz, step budget 16 ms, stamps 'robot', commit {commit} "
+        f"periods, torch cpu x1; disabled until ~/enable true, limits x0.5, halt disables, motion bounds on "
+        f"(table z 0 m + 0.02 m)")
+    assert built.loop.planner.step_budget == 0.016
+    # sync, or a zero budget: every iteration, as cvmpc eval
+    assert off.loop.planner.step_budget == math.inf
+    assert assemble(dataclasses.replace(cfg, step_budget=0.0)).loop.planner.step_budget == math.inf
+    assert describe(dataclasses.replace(off_cfg, mu=0.4, stamp="zero"), off) == (
         f"controller 'mpc-goal' believing 'cube' mu 0.4, sync (a message per joint state), stamps 'zero', "
         f"commit {commit} periods, torch cpu x1; enabled, limits x1, halt waits for a new goal, motion bounds off")
     with pytest.raises(ConfigError, match="does not match"):

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import time
 from typing import Any
 
 import numpy as np
@@ -592,3 +594,45 @@ def test_guide_particles_need_a_rollout_with_guides_and_check_their_shape(tmp_pa
         MPPIConfig(num_particles=4, horizon=4, guide_particles=2)
     with pytest.raises(ConfigError, match=r"mppi\.guide_particles"):
         MPPIConfig.from_mapping({"guide_particles": -2}, path=tmp_path / "c.yaml", prefix="mppi.")
+
+
+class SlowRollout(DoubleIntegrator):
+    """A double integrator whose cost takes at least ``delay`` seconds (a stand-in for a slow CPU)."""
+
+    def __init__(self, delay: float):
+        super().__init__((0.5,))
+        self.delay = delay
+        self.calls = 0
+
+    def cost(self, state: tuple[torch.Tensor, torch.Tensor], actions: torch.Tensor) -> torch.Tensor:
+        self.calls += 1
+        time.sleep(self.delay)
+        return super().cost(state, actions)
+
+
+def test_deadline_skips_the_iterations_that_would_end_after_it() -> None:
+    """``optimize(state, deadline)``: an iteration after the first runs only if, at the duration of
+    the one before, it ends by the deadline; the first always runs; the mean is then exactly that
+    of an optimizer configured with the iterations that ran; inf (the default) runs them all."""
+    cfg = MPPIConfig(num_particles=50, horizon=8, init_std=1.0, iterations=4, seed=3)
+    zero = torch.zeros(1)
+
+    def run(deadline: float | None, iterations: int = 4) -> tuple[torch.Tensor, float, int]:
+        roll = SlowRollout(0.03)
+        mppi = MPPI(dataclasses.replace(cfg, iterations=iterations), roll)
+        if deadline is None:
+            mean, info = mppi.optimize((zero, zero))
+        else:
+            mean, info = mppi.optimize((zero, zero), deadline=time.perf_counter() + deadline)
+        assert roll.calls == info["iterations"]
+        return mean, info["iterations"], roll.calls
+
+    one, n, _ = run(None, iterations=1)
+    for deadline in (-1.0, 0.0, 0.045):  # past, now, or less than two 30 ms iterations away
+        mean, n, _ = run(deadline)
+        assert n == 1 and torch.equal(mean, one), deadline
+    every, n, _ = run(None)
+    assert n == 4
+    mean, n, _ = run(60.0)  # ample
+    assert n == 4 and torch.equal(mean, every)
+    assert not torch.equal(every, one)

@@ -344,3 +344,37 @@ def test_without_plan_keeps_the_committed_and_new_knots_and_brakes_from_the_new_
     assert np.array_equal(nxt_a.positions[:D], nxt_b.positions[:D])
     with pytest.raises(ValueError, match="just made"):
         pl_a.without_plan(full)  # not the last message any more
+
+
+def test_a_step_budget_that_never_fits_runs_one_iteration_and_says_so(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """Real time with a step budget too small for any second iteration: every step runs the
+    optimizer's first iteration only, which gives exactly the messages of the same controller
+    configured with one iteration (no budget), and the diagnostics count every step short."""
+    one = tmp_path / "one.yaml"
+    one.write_text("base: mpc-friction\nmppi: {iterations: 1}\n")
+
+    def run(name: Any, budget: float) -> tuple[list[Any], dict[str, object]]:
+        ctl = make_controller(name, "cube")
+        q0 = ctl.panda.config.home_q("center")
+        ctl.reset(q0)
+        loop = ControlLoop(ctl, ctl.planner(step_budget=budget), LoopConfig(sync=True))
+        assert loop.on_goal(GOAL, "world") == ""
+        out, q, dq = [], q0, np.zeros(7)
+        for k in range(15):
+            t = CLOCK_START + k * T
+            loop.on_joint_state(q, dq, t, t)
+            tk = loop.tick(t, t)
+            assert tk is not None
+            out.append(tk)
+            q, dq, _ = loop.planner.desired(t + T)
+        return out, loop.diagnostics(CLOCK_START + 15 * T)[2]
+
+    short, d_short = run("mpc-friction", 1e-9)
+    ref, d_ref = run(one, float("inf"))
+    assert d_short["steps"] == d_short["short_steps"] == 15
+    assert d_ref["steps"] == 15 and d_ref["short_steps"] == 0  # one iteration is all it is configured for
+    for x, y in zip(short, ref, strict=True):
+        np.testing.assert_array_equal(x.trajectory.positions, y.trajectory.positions)
+    full, d_full = run("mpc-friction", float("inf"))
+    assert d_full["short_steps"] == 0
+    assert not np.array_equal(full[-1].trajectory.positions, short[-1].trajectory.positions)

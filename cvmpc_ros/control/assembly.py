@@ -10,6 +10,7 @@ wires and converts.
 
 from __future__ import annotations
 
+import math
 import textwrap
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -47,6 +48,9 @@ class ControllerNodeConfig:
     mu: float = 0.0  #: [-] believed friction coefficient; <= 0: the object's own
     rate: float = ranged(50.0, gt=0.0)  #: [Hz] control rate (= 1 / the controller's period)
     sync: bool = False  #: one message per joint state of a new stamp instead of a timer
+    #: [s] real time: each step's time budget, the optimizer's later iterations run only while they
+    #: fit (0: every iteration; sync always runs every iteration)
+    step_budget: float = ranged(0.016, ge=0.0)
     stale_timeout: float = ranged(0.05, gt=0.0)  #: [s] real time: no new joint state for this long: stale
     receive_timeout: float = ranged(1.0, gt=0.0)  #: [s] sync: no answer to a command for this long: stale
     stamp: str = "robot"  #: 'robot' (stamps on the robot clock) | 'zero' (start on arrival)
@@ -104,6 +108,9 @@ DESCRIPTIONS: dict[str, str] = {
     "mu": "friction coefficient it believes; <= 0: the object's own",
     "rate": "[Hz] control rate, must match the controller's period",
     "sync": "one message per joint state with a new stamp instead of a timer (lockstep)",
+    "step_budget": "[s] real time: each MPC step's budget; an MPPI iteration after the first runs only if it is "
+                   "predicted (at the last one's duration) to end within it of the step's start (0: every "
+                   "iteration; sync mode always runs every iteration, as cvmpc eval does)",
     "stale_timeout": "[s] real time: no joint state of a new stamp for this long is stale",
     "receive_timeout": "[s] sync: no answer to a command for this long is stale",
     "stamp": "'robot': header.stamp on the robot clock (a late message changes nothing) | 'zero': start on "
@@ -182,7 +189,8 @@ def assemble(cfg: ControllerNodeConfig) -> Assembly:
         raise ConfigError(f"{cfg.rate:g} Hz does not match the controller's period {ctl.dt:g} s "
                           f"(its trajectory knots lie on that grid)", field="rate")
     ctl.warm_up()
-    loop = ControlLoop(ctl, ctl.planner(bounds), LoopConfig(
+    budget = math.inf if cfg.sync or cfg.step_budget == 0.0 else cfg.step_budget
+    loop = ControlLoop(ctl, ctl.planner(bounds, step_budget=budget), LoopConfig(
         stale_timeout=cfg.stale_timeout, receive_timeout=cfg.receive_timeout, sync=cfg.sync,
         world_frame=cfg.world_frame, start_enabled=cfg.start_enabled, halt_disables=cfg.halt_disables), bounds)
     return Assembly(controller=ctl, loop=loop, bounds=bounds, model_ignored=bool(cfg.model) and not has_values)
@@ -191,9 +199,11 @@ def assemble(cfg: ControllerNodeConfig) -> Assembly:
 def describe(cfg: ControllerNodeConfig, built: Assembly) -> str:
     """One line on what runs, for the node's start-up log: controller, belief, mode and rate,
     stamps, committed periods, torch, enable and halt policies, limits and motion bounds."""
+    budget = "" if cfg.sync else f", step budget {cfg.step_budget * 1e3:g} ms" if cfg.step_budget else \
+        ", no step budget"
     return (
         f"controller '{cfg.controller}' believing '{cfg.object}'{f' mu {cfg.mu:g}' if cfg.mu > 0 else ''}, "
-        f"{'sync (a message per joint state)' if cfg.sync else f'{cfg.rate:g} Hz'}, stamps '{cfg.stamp}', "
+        f"{'sync (a message per joint state)' if cfg.sync else f'{cfg.rate:g} Hz'}{budget}, stamps '{cfg.stamp}', "
         f"commit {built.controller.spec.rolling.commit_periods} periods, torch {cfg.device} x{cfg.torch_threads}; "
         f"{'enabled' if cfg.start_enabled else 'disabled until ~/enable true'}, limits x{cfg.limit_fraction:g}, "
         f"halt {'disables' if cfg.halt_disables else 'waits for a new goal'}, motion bounds "

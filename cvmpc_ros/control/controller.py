@@ -9,6 +9,7 @@ simulated or real.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -127,8 +128,9 @@ class WaiterController:
         st = self.panda.tray_states(q, dq, ddq)
         return TrayState(*(torch.from_numpy(st[k]) for k in ("p", "R", "v", "w", "a", "alpha")))
 
-    def planner(self, bounds: MotionBounds | None = None) -> RollingPlanner:
-        """A rolling-trajectory planner over this controller (spec sections ``rolling``, ``braking``):
+    def planner(self, bounds: MotionBounds | None = None, step_budget: float = math.inf) -> RollingPlanner:
+        """A rolling-trajectory planner over this controller (spec sections ``rolling``, ``braking``;
+        ``step_budget`` [s]: each MPC step's, see :meth:`step`; real time only, inf: none):
         the braking tail checks the object with the friction-cone model where this controller has
         one, else with the tray bound ``braking.mu``; it keeps the joint limits of the safety filter
         and, given ``bounds``, the motion bounds (the box and the table the loop checks), which the
@@ -146,7 +148,7 @@ class WaiterController:
                            a_hard=self.safety.a_max, j_hard=self.safety.j_max)
         if self.rollout.approach_guide is not None:  # the guide keeps the bounds the planner keeps
             self.rollout.approach_guide.keep_within(bounds)
-        return RollingPlanner(self, self.spec.rolling, tail)
+        return RollingPlanner(self, self.spec.rolling, tail, step_budget=step_budget)
 
     def reset(self, q: np.ndarray, dq: np.ndarray | None = None) -> None:
         """A fresh start at the measured state (checked; arm at rest unless dq is given): the
@@ -167,9 +169,12 @@ class WaiterController:
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             raise InputError(f"non-finite joint state q={q.tolist()} dq={np.asarray(dq).tolist()}")
 
-    def step(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray | None = None) -> StepResult:
+    def step(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray | None = None,
+             budget: float = math.inf) -> StepResult:
         """One control step from the knot (q, dq, ddq) [rad, rad/s, rad/s^2] (ddq None: zero);
-        returns the next knot, one period later, through the safety filter."""
+        returns the next knot, one period later, through the safety filter. ``budget`` [s]: the
+        optimizer's later iterations run only while predicted to end within it of the step's
+        start (:meth:`MPPI.optimize`'s deadline; inf: all of them)."""
         t0 = time.perf_counter()
         q = np.asarray(q, dtype=np.float64)
         dq = np.asarray(dq, dtype=np.float64)
@@ -183,7 +188,7 @@ class WaiterController:
             goal=torch.as_tensor(self.goal, dtype=self.dtype, device=self.device),
             ddq=torch.as_tensor(a0, dtype=self.dtype, device=self.device),
         )
-        mean, info = self.mppi.optimize(state)
+        mean, info = self.mppi.optimize(state, deadline=t0 + budget)
         request = mean[0].detach().to("cpu", torch.float64).numpy()
         self.safety.ddq_prev = a0.copy()
         cmd = self.safety(q, dq, request)

@@ -83,6 +83,9 @@ class _State:
 @dataclass
 class _Stats:
     step_ms: deque[float] = field(default_factory=lambda: deque(maxlen=100))
+    #: real time: steps whose budget cut the optimizer's iterations short (``step_budget``)
+    short_steps: int = 0
+    steps: int = 0  #: MPC steps run
     publish_t: deque[float] = field(default_factory=lambda: deque(maxlen=200))
     commands: int = 0
     goals_rejected: int = 0
@@ -137,6 +140,7 @@ class ControlLoop:
         self.goal_seed: int | None = None  #: the optimizer's noise seed at each new goal (None: its config's)
         self._last_tick: Tick | None = None
         self.stats = _Stats()
+        self.iterations = float(controller.mppi.config.iterations)  #: the optimizer's iterations per step
 
     # ------------------------------------------------------------ status
     @property
@@ -371,6 +375,8 @@ class ControlLoop:
             cmd = plan.step.command
             step_ms = float(plan.step.step_ms)
             self.stats.step_ms.append(step_ms)
+            self.stats.steps += 1
+            self.stats.short_steps += plan.step.info.get("iterations", self.iterations) < self.iterations
             if cmd.rejected or "position" in cmd.reason:
                 self._halt(HALTED_LIMIT, f"safety filter: {cmd.reason}")
                 plan = pl.plan(k, step=False)  # replaces this period's message: brake after the committed knots
@@ -487,6 +493,8 @@ class ControlLoop:
             "step_ms_median": float(np.median(steps)) if steps.size else 0.0,
             "step_ms_p95": float(np.percentile(steps, 95)) if steps.size else 0.0,
             "step_ms_max": float(steps.max()) if steps.size else 0.0,
+            "short_steps": self.stats.short_steps,
+            "steps": self.stats.steps,
             "publish_period_ms_p95": float(np.percentile(periods, 95)) if periods.size else 0.0,
             "publish_period_ms_max": float(periods.max()) if periods.size else 0.0,
             "state_age_ms_median": float(np.median(ages)) if ages.size else 0.0,

@@ -71,11 +71,17 @@ class RollingPlanner:
             ``planned``).
         cfg: commit and plan lengths.
         tail: the braking tail.
+        step_budget: [s] > 0, each MPC step's time budget (``WaiterController.step``: the
+            optimizer's later iterations only while they fit; inf: every iteration, as lockstep).
     """
 
-    def __init__(self, controller: WaiterController, cfg: RollingConfig, tail: BrakingTail):
+    def __init__(self, controller: WaiterController, cfg: RollingConfig, tail: BrakingTail,
+                 step_budget: float = math.inf):
         if cfg.commit_periods < 2:
             raise ValueError("commit_periods must be >= 2 (the running segment's two ends)")
+        if not step_budget > 0.0:
+            raise ValueError(f"step_budget must be > 0 (inf: none), got {step_budget}")
+        self.step_budget = float(step_budget)
         self.ctl = controller
         self.cfg = cfg
         self.tail = tail
@@ -161,7 +167,7 @@ class RollingPlanner:
             kq, kv, ka = self._knots(k, D)
             parts = [(kq, kv, ka)]
             if step:
-                res = self.ctl.step(kq[-1], kv[-1], ka[-1])
+                res = self.ctl.step(kq[-1], kv[-1], ka[-1], budget=self.step_budget)
                 c = res.command
                 new = (c.q, c.dq, c.ddq)
                 parts.append((c.q[None], c.dq[None], c.ddq[None]))

@@ -48,6 +48,9 @@ class BenchConfig:
     relay_drop: int = 5  #: the relay drops every n-th message (0: none)
     lockstep: bool = True  #: run the lockstep reference
     torch_threads: int = 1
+    #: [s] the controller's ``step_budget`` parameter (0: every MPPI iteration; the lockstep
+    #: reference always runs every iteration)
+    step_budget: float = 0.016
     domain: int = 0  #: ROS_DOMAIN_ID
     startup_timeout: float = 90.0  #: [s] wait for the first commands
     pin: str = "auto"  #: 'auto' or 'off' (:func:`cpu_split`)
@@ -57,6 +60,8 @@ class BenchConfig:
             raise InputError("--goals and --settle-steps must be >= 1, --goal-timeout > 0")
         if self.relay and (self.relay_delay < 0 or self.relay_drop < 0):
             raise InputError("--relay-delay and --relay-drop must be >= 0")
+        if not self.step_budget >= 0.0:
+            raise InputError(f"--step-budget must be >= 0 (0: none), got {self.step_budget}")
         if not 0 <= self.domain <= 232:
             raise InputError(f"--domain must be in 0..232, got {self.domain}")
 
@@ -67,7 +72,8 @@ class BenchConfig:
         return cls(goals=args.goals, seed=args.seed, goal_timeout=args.goal_timeout, settle_steps=args.settle_steps,
                    controller=str(args.controller), object=str(args.object), robot=str(getattr(args, "robot", "panda")),
                    relay=bool(args.relay), relay_delay=args.relay_delay, relay_drop=args.relay_drop,
-                   lockstep=not args.no_lockstep, torch_threads=args.torch_threads, domain=dom,
+                   lockstep=not args.no_lockstep, torch_threads=args.torch_threads,
+                   step_budget=float(getattr(args, "step_budget", cls.step_budget)), domain=dom,
                    startup_timeout=args.startup_timeout, pin=args.pin)
 
     @property
@@ -89,7 +95,8 @@ def node_commands(cfg: BenchConfig, config_dir: Path, tracking: str,
                                 "-p", f"drop_every:={int(cfg.relay_drop)}", "-p", f"seed:={cfg.seed}"]
     out["controller"] = [*command("controller"), "--ros-args", "--params-file", str(config_dir / "controller.yaml"),
                          "-p", "sync:=false", "-p", f"controller:={cfg.controller}", "-p", f"object:={cfg.object}",
-                         "-p", f"torch_threads:={cfg.torch_threads}", *robot,
+                         "-p", f"torch_threads:={cfg.torch_threads}", "-p", f"step_budget:={float(cfg.step_budget)}",
+                         *robot,
                          *(["-r", f"joint_command:={cfg.command_topic}"] if cfg.relay else [])]
     return out
 

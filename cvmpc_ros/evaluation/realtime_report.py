@@ -72,6 +72,9 @@ def build_result(cfg: BenchConfig, *, tracking: str, start: str, wall: float, go
         "stale_halts": int(last.get("stale_halts", "0")),
         "reanchors": int(last.get("reanchors", "0")),
         "skipped_ticks": int(last.get("skipped_ticks", "0")),
+        "steps": int(last.get("steps", "0")),
+        "short_steps": int(last.get("short_steps", "0")),  # steps the budget cut an iteration from
+        "step_budget_s": cfg.step_budget,
         "tracking_error_rad_max": pmax("tracking_error_rad_max"),
         "max_slip_since_reset_mm": float(max(s for _, s in slips) * 1e3) if slips else float("nan"),
         "status_changes": [(round(t - t0, 2), d.get("status", ""), d.get("reason", ""))
@@ -160,6 +163,9 @@ def report_lines(r: dict[str, Any]) -> list[str]:
                f"{r['controller_step_ms_p95']:.2f} ms (worst p95 {r['controller_step_ms_p95_max']:.2f} ms, max "
                f"{r['controller_step_ms_max']:.2f} ms); own publish period p95 up to "
                f"{r['controller_publish_period_ms_p95_max']:.2f} ms")
+    budget = r.get("step_budget_s")
+    out.append(f"  step budget {budget * 1e3:g} ms: {r.get('short_steps', 0)} of {r.get('steps', 0)} steps ran fewer "
+               f"MPPI iterations" if budget else "  no step budget: every step ran every MPPI iteration")
     out.append(f"  controller: statuses {', '.join(r['statuses_seen'])}; stale halts {r['stale_halts']} (max "
                f"joint-state age {r['joint_state_age_ms_max']:.0f} ms); re-anchored {r['reanchors']} times (max "
                f"|q - q_desired| {r['tracking_error_rad_max']:.4f} rad); {r['skipped_ticks']} ticks found their "

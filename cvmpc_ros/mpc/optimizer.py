@@ -504,8 +504,12 @@ class MPPI:
         return torch.stack([best_j.to(self.dtype), mean_j, ess, entropy, n_fin])
 
     @torch.inference_mode()
-    def optimize(self, state: Any) -> tuple[torch.Tensor, dict[str, float]]:
-        """Run ``config.iterations`` MPPI iterations at ``state``.
+    def optimize(self, state: Any, deadline: float = math.inf) -> tuple[torch.Tensor, dict[str, float]]:
+        """Run ``config.iterations`` MPPI iterations at ``state``; with a ``deadline`` [s] on
+        ``time.perf_counter``, each iteration after the first only if it is predicted (at the
+        duration of the one before) to end by then: an anytime budget for real time (inf: every
+        iteration). On an asynchronous device (CUDA) an iteration's duration is its launch time,
+        so the budget binds later there.
 
         Returns:
             mean_actions: ``(H, nu)`` the updated mean sequence (a copy; action units).
@@ -513,7 +517,7 @@ class MPPI:
                 (mean J of its finite particles), ``ess`` (effective sample size 1/Σw², in
                 particles), ``entropy`` (of the weights, nats; ≤ log N), ``num_finite``
                 (particles with a finite cost), ``elapsed_ms`` (wall time of the call including
-                one device sync), ``iterations``.
+                one device sync), ``iterations`` (those run).
 
         Raises:
             InputError: the rollout returned a wrongly shaped cost, or no particle had a finite
@@ -535,9 +539,16 @@ class MPPI:
             g = self._actions[self._sl_guide]
             g.copy_(guides)
             self._clamp(g)
+        t_it = time.perf_counter()
         stats = self._iterate(state)
+        done = 1
         for _ in range(self.config.iterations - 1):
+            now = time.perf_counter()
+            if now + (now - t_it) > deadline:
+                break
+            t_it = now
             stats = self._iterate(state)
+            done += 1
         best, mean_j, ess, ent, n_fin = stats.tolist()  # the one host sync per call
         elapsed = (time.perf_counter() - t0) * 1e3
         if not math.isfinite(best):
@@ -549,7 +560,7 @@ class MPPI:
             "entropy": ent,
             "num_finite": n_fin,
             "elapsed_ms": elapsed,
-            "iterations": float(self.config.iterations),
+            "iterations": float(done),
         }
         return self.mean.clone(), info
 
