@@ -14,6 +14,8 @@ controller:
     mu: 0.0                         # believed friction coefficient; <= 0: the object's own
     rate: 50.0                      # [Hz] control rate; must match the controller's period
     sync: false                     # real time: a steady-clock timer (never lockstep on hardware)
+    step_budget: 0.016              # [s] an MPPI iteration after a step's first only if it fits in this
+                                    #   (a busy robot PC costs the plan an iteration, not the 50 Hz)
     stale_timeout: 0.05             # [s] franka/joint_states comes at 1 kHz: 50 ms without one is stale
     receive_timeout: 1.0            # [s] sync mode only
     stamp: robot                    # header.stamp on the robot clock: a late message changes nothing

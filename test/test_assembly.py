@@ -32,7 +32,7 @@ def test_every_field_is_a_declared_documented_parameter() -> None:
 @pytest.mark.parametrize(("field", "value"), [
     ("stamp", "later"), ("limit_fraction", 0.0), ("limit_fraction", 1.5), ("torch_threads", 0),
     ("stale_timeout", 0.0), ("receive_timeout", -1.0), ("rate", 0.0), ("table_clearance", -0.01),
-    ("box_margin", -0.1), ("bounds_cost_weight", -1.0),
+    ("box_margin", -0.1), ("bounds_cost_weight", -1.0), ("step_budget", -0.001), ("step_budget", 1.5),
 ])
 def test_bad_values_name_their_parameter(field: str, value: object) -> None:
     cfg = dataclasses.replace(ControllerNodeConfig(), **{field: value})
@@ -76,6 +76,7 @@ def test_params_files_load_as_the_node_config(tmp_path) -> None:  # type: ignore
     assert sim.motion_bounds and sim.start_enabled and sim.bounds_cost_weight == real.bounds_cost_weight == 1e5
     assert (real.start_enabled, real.halt_disables, real.limit_fraction) == (False, True, 0.5)
     assert real.table_clearance == 0.05 and real.box_margin == 0.02
+    assert sim.step_budget == real.step_budget == 0.016 and not sim.sync and not real.sync  # both real time
     bad = tmp_path / "c.yaml"
     bad.write_text("controller:\n  ros__parameters:\n    table_hieght: 0.7\n")
     with pytest.raises(ConfigError) as e:

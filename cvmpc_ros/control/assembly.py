@@ -50,7 +50,7 @@ class ControllerNodeConfig:
     sync: bool = False  #: one message per joint state of a new stamp instead of a timer
     #: [s] real time: each step's time budget, the optimizer's later iterations run only while they
     #: fit (0: every iteration; sync always runs every iteration)
-    step_budget: float = ranged(0.016, ge=0.0)
+    step_budget: float = ranged(0.016, ge=0.0, le=1.0)
     stale_timeout: float = ranged(0.05, gt=0.0)  #: [s] real time: no new joint state for this long: stale
     receive_timeout: float = ranged(1.0, gt=0.0)  #: [s] sync: no answer to a command for this long: stale
     stamp: str = "robot"  #: 'robot' (stamps on the robot clock) | 'zero' (start on arrival)
