@@ -165,8 +165,10 @@ def test_periods_windows_and_counters_of_the_measured_window(panda: Any) -> None
         if k % 5:
             log.on_command("bridge", t + rng.uniform(0.0, 0.008))
     for s in range(25):
-        log.on_diagnostics("controller", {"status": "moving", "step_ms_p95": f"{10 + s}"}, 2.5 + s)
-    log.on_diagnostics("sim_bridge", {"received": "1003", "rejected": "1", "last_rejection": "x", "lag_ms": "2"}, 27.0)
+        log.on_diagnostics("controller", {"status": "moving", "step_ms_p95": f"{10 + s}", "steps": f"{50 * s}",
+                                          "short_steps": f"{s}"}, 2.5 + s)
+    log.on_diagnostics("sim_bridge", {"received": "1003", "rejected": "1", "last_rejection": "x", "lag_ms": "2",
+                                      "min_time_left_ms": "38"}, 27.0)
     log.on_diagnostics("command_relay", {"received": "1270", "forwarded": "1016", "dropped": "254",
                                          "reordered": "0", "send_late_ms_p95": "0.2", "send_late_ms_max": "0.9"}, 27.1)
     per = log.periods(t - 2.0)
@@ -178,7 +180,7 @@ def test_periods_windows_and_counters_of_the_measured_window(panda: Any) -> None
     assert [w["from_s"] for w in per["windows_10s"]] == [0.0, 10.0, 20.0]
     assert [w["controller_step_ms_p95"] for w in per["windows_10s"]] == [19.0, 29.0, 34.0]
     assert log.bridge_figures() == {"received": 1000, "rejected": 1, "replaced": 0, "timeouts": 0, "lag_ms": 2.0,
-                                    "last_rejection": "x"}
+                                    "last_rejection": "x", "min_time_left_ms": 38.0}
     cfg = BenchConfig(relay=True)
     relay = log.relay_figures(cfg)
     assert (relay["received"], relay["forwarded"], relay["dropped"], relay["max_delay_ms"]) == (1250, 1000, 250, 8.0)
@@ -195,6 +197,8 @@ def test_periods_windows_and_counters_of_the_measured_window(panda: Any) -> None
     assert result["controller_step_ms_p95_max"] == 34.0 and result["status_changes"] == [(0.5, "moving", "")]
     text = "\n".join(report_lines(result))
     assert "[OK: target p95 <= 22 ms]" in text and "1 rejected (last: x)" in text and "250 dropped" in text
+    assert "left at its receipt 38 ms" in text and "step budget 16 ms: 24 of 1200 steps ran fewer" in text
+    assert (result["steps"], result["short_steps"], result["step_budget_s"]) == (1200, 24, 0.016)
     assert "largest slip since the reset 2.00 mm" in text and "lockstep" not in text.split("\n")[1]
     assert "on panda" in header_line(cfg) and "command_relay" in header_line(cfg)
     assert result["machine_shared"] is False and "WARNING" not in text

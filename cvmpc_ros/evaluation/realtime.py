@@ -393,7 +393,9 @@ class BenchLog:
     def bridge_figures(self) -> dict[str, Any]:
         last = self.diags["sim_bridge"][-1][1] if self.diags["sim_bridge"] else {}
         return self.counters("sim_bridge", ("received", "rejected", "replaced", "timeouts")) | {
-            "lag_ms": float(last.get("lag_ms", "nan")), "last_rejection": last.get("last_rejection", "")}
+            "lag_ms": float(last.get("lag_ms", "nan")), "last_rejection": last.get("last_rejection", ""),
+            # the least slack of a stamped trajectory at the bridge's receipt, since the bridge started
+            "min_time_left_ms": _number(last.get("min_time_left_ms", "nan"))}
 
     def relay_figures(self, cfg: BenchConfig) -> dict[str, Any]:
         if not cfg.relay:
@@ -403,3 +405,11 @@ class BenchLog:
             "send_late_ms_p95": float(last.get("send_late_ms_p95", "nan")),
             "send_late_ms_max": float(last.get("send_late_ms_max", "nan")),
             "max_delay_ms": cfg.relay_delay * 1e3, "drop_every": cfg.relay_drop}
+
+
+def _number(text: str) -> float:
+    """A diagnostics value as a float; NaN for one that is not a number (e.g. 'none')."""
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan

@@ -174,7 +174,8 @@ def report_lines(r: dict[str, Any]) -> list[str]:
     out.append(f"  sim_bridge (JTC): {b.get('received', 0)} trajectories received, {b.get('rejected', 0)} rejected"
                + (f" (last: {b['last_rejection']})" if b.get("rejected") else "")
                + f", {b.get('replaced', 0)} replaced, {b.get('timeouts', 0)} command timeouts, real-time lag "
-                 f"{b['lag_ms']:.0f} ms")
+                 f"{b['lag_ms']:.0f} ms; least time a trajectory had left at its receipt "
+                 f"{_f(b.get('min_time_left_ms'), '.0f')} ms")
     w = r["windows_10s"]
     out.append("  p95 per 10 s: " + ", ".join(f"{x['p95_ms']:.1f}" for x in w) + " ms; controller step p95 "
                + ", ".join(f"{x['controller_step_ms_p95']:.1f}" for x in w) + " ms")
