@@ -60,11 +60,16 @@ def test_options_and_node_commands_carry_the_robot_profile() -> None:
     pc = node_commands(plain, Path("/cfg"), "franka_pid", lambda name: [name])
     assert list(pc) == ["sim_bridge", "controller"] and "robot:=panda" in pc["controller"]
     assert "tracking:=franka_pid" in pc["sim_bridge"] and "-r" not in pc["controller"]
+    # the step budget: the params file's unless given (the bench fills it in before it starts the nodes)
+    assert plain.step_budget is None and not any("step_budget" in a for a in pc["controller"])
+    off = BenchConfig.from_args(_args("--step-budget", "0"), pid=123)
+    assert off.step_budget == 0.0
+    assert "step_budget:=0.0" in node_commands(off, Path("/cfg"), "computed_torque", lambda name: [name])["controller"]
 
 
 @pytest.mark.parametrize(("kw", "what"), [({"goals": 0}, "--goals"), ({"goal_timeout": 0.0}, "--goal-timeout"),
                                           ({"relay": True, "relay_delay": -1.0}, "--relay-delay"),
-                                          ({"domain": 233}, "--domain")])
+                                          ({"domain": 233}, "--domain"), ({"step_budget": -0.001}, "--step-budget")])
 def test_bad_options_are_input_errors(kw: dict[str, Any], what: str) -> None:
     with pytest.raises(InputError, match=what):
         BenchConfig(**kw)
@@ -181,7 +186,7 @@ def test_periods_windows_and_counters_of_the_measured_window(panda: Any) -> None
     assert [w["controller_step_ms_p95"] for w in per["windows_10s"]] == [19.0, 29.0, 34.0]
     assert log.bridge_figures() == {"received": 1000, "rejected": 1, "replaced": 0, "timeouts": 0, "lag_ms": 2.0,
                                     "last_rejection": "x", "min_time_left_ms": 38.0}
-    cfg = BenchConfig(relay=True)
+    cfg = BenchConfig(relay=True, step_budget=0.016)
     relay = log.relay_figures(cfg)
     assert (relay["received"], relay["forwarded"], relay["dropped"], relay["max_delay_ms"]) == (1250, 1000, 250, 8.0)
     assert BenchLog().relay_figures(BenchConfig()) == {}

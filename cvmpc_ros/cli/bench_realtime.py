@@ -51,9 +51,10 @@ def register(sub: Any) -> None:
                    help="with --relay: drop every n-th message, 0 = none (default 5)")
     p.add_argument("--no-lockstep", action="store_true", help="skip the lockstep reference")
     p.add_argument("--torch-threads", type=int, default=1, help="the controller's torch threads")
-    p.add_argument("--step-budget", type=float, default=0.016,
+    p.add_argument("--step-budget", type=float, default=None,
                    help="[s] the controller's step_budget: an MPPI iteration after a step's first runs only if "
-                        "predicted to end within it (0: every iteration, as the lockstep reference; default 0.016)")
+                        "predicted to end within it (0: every iteration, as the lockstep reference; default: "
+                        "config/controller.yaml's)")
     p.add_argument("--domain", type=int, default=None, help="ROS_DOMAIN_ID (default: from the process id)")
     p.add_argument("--startup-timeout", type=float, default=90.0, help="[s] wait for the first command")
     p.add_argument("--pin", choices=("auto", "off"), default="auto",

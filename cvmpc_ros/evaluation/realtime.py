@@ -49,8 +49,9 @@ class BenchConfig:
     lockstep: bool = True  #: run the lockstep reference
     torch_threads: int = 1
     #: [s] the controller's ``step_budget`` parameter (0: every MPPI iteration; the lockstep
-    #: reference always runs every iteration)
-    step_budget: float = 0.016
+    #: reference always runs every iteration); None: the params file's (``controller.yaml``),
+    #: which the bench fills in before it starts the nodes
+    step_budget: float | None = None
     domain: int = 0  #: ROS_DOMAIN_ID
     startup_timeout: float = 90.0  #: [s] wait for the first commands
     pin: str = "auto"  #: 'auto' or 'off' (:func:`cpu_split`)
@@ -60,7 +61,7 @@ class BenchConfig:
             raise InputError("--goals and --settle-steps must be >= 1, --goal-timeout > 0")
         if self.relay and (self.relay_delay < 0 or self.relay_drop < 0):
             raise InputError("--relay-delay and --relay-drop must be >= 0")
-        if not self.step_budget >= 0.0:
+        if self.step_budget is not None and not self.step_budget >= 0.0:
             raise InputError(f"--step-budget must be >= 0 (0: none), got {self.step_budget}")
         if not 0 <= self.domain <= 232:
             raise InputError(f"--domain must be in 0..232, got {self.domain}")
@@ -73,7 +74,7 @@ class BenchConfig:
                    controller=str(args.controller), object=str(args.object), robot=str(getattr(args, "robot", "panda")),
                    relay=bool(args.relay), relay_delay=args.relay_delay, relay_drop=args.relay_drop,
                    lockstep=not args.no_lockstep, torch_threads=args.torch_threads,
-                   step_budget=float(getattr(args, "step_budget", cls.step_budget)), domain=dom,
+                   step_budget=getattr(args, "step_budget", None), domain=dom,
                    startup_timeout=args.startup_timeout, pin=args.pin)
 
     @property
@@ -95,8 +96,8 @@ def node_commands(cfg: BenchConfig, config_dir: Path, tracking: str,
                                 "-p", f"drop_every:={int(cfg.relay_drop)}", "-p", f"seed:={cfg.seed}"]
     out["controller"] = [*command("controller"), "--ros-args", "--params-file", str(config_dir / "controller.yaml"),
                          "-p", "sync:=false", "-p", f"controller:={cfg.controller}", "-p", f"object:={cfg.object}",
-                         "-p", f"torch_threads:={cfg.torch_threads}", "-p", f"step_budget:={float(cfg.step_budget)}",
-                         *robot,
+                         "-p", f"torch_threads:={cfg.torch_threads}", *robot,
+                         *([] if cfg.step_budget is None else ["-p", f"step_budget:={float(cfg.step_budget)}"]),
                          *(["-r", f"joint_command:={cfg.command_topic}"] if cfg.relay else [])]
     return out
 

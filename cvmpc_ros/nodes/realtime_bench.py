@@ -26,6 +26,7 @@ what comes to the log and sends the goals.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import subprocess
@@ -83,6 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from std_msgs.msg import Float64
     from trajectory_msgs.msg import JointTrajectory
 
+    from cvmpc_ros.control.assembly import ControllerNodeConfig
     from cvmpc_ros.evaluation import realtime_report as rep
     from cvmpc_ros.evaluation.realtime import DIAG_NAMES, BenchLog, CpuMeter, cpu_split, node_commands
     from cvmpc_ros.evaluation.sequence import sequence_goals
@@ -94,6 +96,9 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = BenchConfig.from_args(args, os.getpid())
     conf = config_dir()
+    if cfg.step_budget is None:  # the params file's, so that the report says what ran
+        cfg = dataclasses.replace(
+            cfg, step_budget=ControllerNodeConfig.from_params_file(conf / "controller.yaml").step_budget)
     bridge_params = load_yaml(conf / "sim_bridge.yaml").get("sim_bridge", {}).get("ros__parameters", {})
     tracking, start = str(bridge_params.get("tracking", "computed_torque")), str(bridge_params.get("start", "center"))
     goals = sequence_goals(cfg.goals, cfg.seed, start, robot=cfg.robot)
