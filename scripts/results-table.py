@@ -74,8 +74,8 @@ def metrics_table(folder: Path) -> None:
 
 
 def heldout() -> None:
-    rows = [("mpc-friction", "`mpc-friction`"), ("cvmpc-lam2-w10", "`cvmpc` (λ 2, weight 10, shipped)"),
-            ("cvmpc-pwp-lam2-w10", "`cvmpc-pwp` (λ 2, weight 10)"), ("cvmpc-lam20-w100", "`cvmpc` (λ 20, weight 100)")]
+    rows = [("mpc-friction", "`mpc-friction`"), ("cvmpc-lam2-w20", "`cvmpc` (λ 2, weight 20, shipped)"),
+            ("cvmpc-pwp-lam2-w20", "`cvmpc-pwp` (λ 2, weight 20)"), ("cvmpc-lam20-w200", "`cvmpc` (λ 20, weight 200)")]
     print("| controller (seed 1) | success % | failures | ‖v‖_max [m/s] | time to goal [s] | time median / p95 [s] "
           "| time / t_min | peak ‖v‖ median / max [m/s] |")
     print("|---|---|---|---|---|---|---|---|")
@@ -125,7 +125,7 @@ def mcnemar(b: int, c: int) -> float:
 def pessimism() -> None:
     print("| λ | weight | weight / λ | ISP % | PWP % | ISP-only : PWP-only | p |")
     print("|---|---|---|---|---|---|---|")
-    for lam, w in (("20", "100"), ("5", "25"), ("2", "10"), ("0.5", "2.5"), ("2", "100"), ("5", "400"), ("2", "1000")):
+    for lam, w in (("20", "200"), ("5", "50"), ("2", "20"), ("0.5", "5"), ("2", "100"), ("5", "400"), ("2", "1000")):
         isp = load(root / f"pessimism-cvmpc-lam{lam}-w{w}.json")
         pwp = load(root / f"pessimism-cvmpc-pwp-lam{lam}-w{w}.json")
         if isp is None or pwp is None:

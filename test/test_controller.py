@@ -57,8 +57,8 @@ COMMON_TERMS = {
     "tray_velocity": {"limit_weight": 1000.0},
 }
 OWN_TERMS = {
-    "cvmpc": {"value_ensemble": {"weight": 10.0}, "orientation": {"limit_weight": 100.0}},
-    "cvmpc-pwp": {"value_ensemble": {"weight": 10.0}, "orientation": {"limit_weight": 100.0}},
+    "cvmpc": {"value_ensemble": {"weight": 20.0}, "orientation": {"limit_weight": 100.0}},
+    "cvmpc-pwp": {"value_ensemble": {"weight": 20.0}, "orientation": {"limit_weight": 100.0}},
     "mpc-biased": {"friction_cone": {"weight": 2000.0}},
     "mpc-friction": {"friction_cone": {"weight": 2000.0}},
     "mpc-goal": {},
@@ -140,13 +140,22 @@ def test_every_shipped_controller_builds_its_cost_terms(panda) -> None:  # type:
         assert len(built) == len(ctrl.rollout.costs), n  # one term of each name
         assert built == {**COMMON_TERMS, **OWN_TERMS[n]}, n
         assert ctrl.spec.description, n
-        # how every one samples: joint-space noise (shaped_noise off), two iterations per period, four
-        # guide particles; and the approach's yaw price (the demonstrators 0.2 m, the rest 0.5 m)
+        # how every one samples: joint-space noise (shaped_noise off), two iterations per period (CV-MPC
+        # one, with V at every step), four guide particles; and the approach's yaw price (the
+        # demonstrators 0.2 m, the rest 0.5 m)
         mp = ctrl.spec.mppi
-        assert (mp.shaped_noise, mp.iterations, mp.guide_particles) == (False, 2, 4), n
+        cv = n in ("cvmpc", "cvmpc-pwp")
+        assert (mp.shaped_noise, mp.iterations, mp.guide_particles) == (False, 1 if cv else 2, 4), n
+        ve = ctrl.spec.value_ensemble
+        assert ve is None or ve.stride == (1 if cv else 2), n
+        # and the tray-speed limit it prices (CV-MPC 0.7 m/s, the rest 1.2 m/s; 2 rad/s for all)
+        tv = ctrl.spec.tray_velocity
+        assert (tv.linear_limit, tv.angular_limit) == (0.7 if cv else 1.2, 2.0), n  # type: ignore[union-attr]
         assert ctrl.spec.goal.approach_radius == (0.2 if n in ("mpc-friction", "mpc-biased") else 0.5), n
-        # the approach guide is on in every one, with _base.yaml's values (docs/agile-motion.md, session 9)
-        assert ctrl.spec.approach_guide == ApproachGuideConfig(0.15, 1.5, 0.2, 0.2, 0.2), n
+        # the approach guide is on in every one, with _base.yaml's values (docs/agile-motion.md, sessions 9
+        # and 12), and the goal profile it follows: 2.5 m/s^2, 1 m/s
+        assert ctrl.spec.approach_guide == ApproachGuideConfig(0.15, 2.5, 0.2, 0.2, 0.2), n
+        assert (ctrl.spec.goal.approach_acceleration, ctrl.spec.goal.approach_speed) == (2.5, 1.0), n
         guide = ctrl.rollout.approach_guide
         assert guide is not None and guide.cfg is ctrl.spec.approach_guide, n
     assert load_controller_spec("cvmpc").orientation.tilt_limit == 14.0  # type: ignore[union-attr]

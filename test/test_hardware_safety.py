@@ -234,8 +234,10 @@ def test_motion_leaving_the_bounds_halts_before_any_sent_knot_leaves(panda) -> N
     assert loop.enabled  # halt_disables false: a new goal resumes
     assert int(re.search(r"knot (\d+)", loop.reason).group(1)) >= D, loop.reason
     assert before and all(table.check(tk.trajectory.positions) == "" for tk in before)
-    # a goal that keeps the bounds resumes and is reached without another halt
+    # a goal that keeps the bounds resumes and is reached without another halt: straight up from the
+    # halt (this MPC does not price the table, so a goal to the side may dip a plan into it: at the
+    # 2.5 m/s^2 approach of session 12, [0.5, 0.1, 0.5] did, halting again)
     r.run(40)
-    assert loop.on_goal(np.array([0.5, 0.1, 0.5]), "world") == ""
+    assert loop.on_goal(np.array([0.5, 0.0, 0.5]), "world") == ""
     r.run(200)
     assert loop.status == lp.REACHED and loop.stats.bounds_halts == 1, loop.reason

@@ -14,7 +14,7 @@ import yaml
 
 from cvmpc_ros.errors import ConfigError
 from cvmpc_ros.evaluation.claims import NOT_REPRODUCED, NOT_RUN, REPRODUCED, Verdict, evaluate
-from cvmpc_ros.evaluation.stats import wilson_interval
+from cvmpc_ros.evaluation.stats import sign_test_p, wilson_interval
 from cvmpc_ros.evaluation.study import load_study, study_names, write_report
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -155,7 +155,10 @@ def test_a_claim_reads_another_study(tmp_path: Path) -> None:
     check = {"kind": "greater", "a": {"study": "pessimism_isp_pwp", "controller": "cvmpc"}, "b": c(0, ORIENT)}
     res = {**results(), "pessimism_isp_pwp": json.loads((ROOT / "docs/study/pessimism_isp_pwp.json").read_text())}
     v = verdict(tmp_path, check, res)
-    assert v.status == REPRODUCED and "(59/60)" in v.ours  # 98.3 % against 50 %
+    isp = next(cl for cl in res["pessimism_isp_pwp"]["sweeps"]["main"]["cells"]
+               if cl["values"]["controller"] == "cvmpc")  # the shipped JSON's cell, against 10/20
+    assert v.status == (REPRODUCED if isp["rate"] > 0.5 else NOT_REPRODUCED)
+    assert f"({isp['successes']}/{isp['n']})" in v.ours
     assert verdict(tmp_path, check).status == NOT_RUN
 
 
@@ -217,28 +220,53 @@ def test_significant_needs_a_paired_study(tmp_path: Path) -> None:
 
 
 def test_report_on_the_pessimism_json_states_the_verdicts(tmp_path: Path) -> None:
+    """The report of the shipped pessimism study states each claim's verdict as the JSON's own cells
+    decide it (success against the claim's bar, the exact McNemar p of the discordant goals, the
+    metrics' means), so a re-run study that changes a verdict changes the report."""
     (tmp_path / "study").mkdir()
     shutil.copy(ROOT / "docs/study/pessimism_isp_pwp.json", tmp_path / "study")
     md = write_report(tmp_path).read_text()
     rows = [ln for ln in md.splitlines() if ln.startswith("| ")]
-    isp = next(r for r in rows if r.startswith("| Initial-state pessimism (ISP, cvmpc) succeeds"))
-    assert isp.endswith("| 98.3 [91.1, 99.7] (59/60) | reproduced |") and "| controller=cvmpc: 100.0 % |" in isp
-    pwp = next(r for r in rows if r.startswith("| Over-pessimism makes point-wise pessimism (PWP) succeed"))
-    assert pwp.endswith("| 98.3 [91.1, 99.7] (59/60) | **not reproduced** |") and "< 50" in pwp
-    more = next(r for r in rows if r.startswith("| ISP succeeds more often than PWP."))
-    assert "paired p = 1 |" in more and more.endswith("| **not reproduced** |")
-    tilt = next(r for r in rows if "they tilt the tray less" in r)
     cells = {c["values"]["controller"]: c for c in json.loads((ROOT / "docs/study/pessimism_isp_pwp.json")
                                                               .read_text())["sweeps"]["main"]["cells"]}
-    a, b = (cells[n]["alpha_max_deg"] for n in ("cvmpc", "cvmpc-pwp"))  # the shipped JSON's own figures
-    assert f"A {a['mean']:.2f} ± {a['sem']:.2f} deg vs B {b['mean']:.2f} ± {b['sem']:.2f} deg" in tilt
-    assert tilt.endswith("| reproduced |" if a["mean"] > b["mean"] else "| **not reproduced** |")
+    isp_c, pwp_c = cells["cvmpc"], cells["cvmpc-pwp"]
+
+    def ours(cl: dict[str, Any]) -> str:
+        lo, hi = cl["ci95"]
+        return f"{100 * cl['rate']:.1f} [{100 * lo:.1f}, {100 * hi:.1f}] ({cl['successes']}/{cl['n']})"
+
+    def status(ok: bool) -> str:
+        return "| reproduced |" if ok else "| **not reproduced** |"
+
+    got: list[bool] = []
+    isp = next(r for r in rows if r.startswith("| Initial-state pessimism (ISP, cvmpc) succeeds"))
+    got.append(100 * isp_c["rate"] >= 95)
+    assert isp.endswith(f"| {ours(isp_c)} {status(got[-1])}") and "| controller=cvmpc: 100.0 % |" in isp
+    pwp = next(r for r in rows if r.startswith("| Over-pessimism makes point-wise pessimism (PWP) succeed"))
+    got.append(100 * pwp_c["rate"] < 50)
+    assert pwp.endswith(f"| {ours(pwp_c)} {status(got[-1])}") and "< 50" in pwp
+    more = next(r for r in rows if r.startswith("| ISP succeeds more often than PWP."))
+    a, b = isp_c["success_vector"], pwp_c["success_vector"]
+    only_a = sum(x and not y for x, y in zip(a, b, strict=True))
+    only_b = sum(y and not x for x, y in zip(a, b, strict=True))
+    p = sign_test_p(only_a, only_b)
+    got.append(isp_c["successes"] > pwp_c["successes"] and p < 0.05)
+    assert f"paired p = {p:.3g} |" in more and more.endswith(status(got[-1]))
+    for words, metric in (("they tilt the tray less", "alpha_max_deg"), ("a lower peak speed", "v_max"),
+                          ("a lower peak angular speed", "omega_max")):
+        row = next(r for r in rows if words in r)
+        ma, mb = isp_c[metric], pwp_c[metric]  # the shipped JSON's own figures
+        got.append(ma["mean"] > mb["mean"])
+        assert row.endswith(status(got[-1])), row
+    tilt = next(r for r in rows if "they tilt the tray less" in r)
+    ma, mb = isp_c["alpha_max_deg"], pwp_c["alpha_max_deg"]
+    assert f"A {ma['mean']:.2f} ± {ma['sem']:.2f} deg vs B {mb['mean']:.2f} ± {mb['sem']:.2f} deg" in tilt
     # the summary at the top: one row per study, linked; the studies not run say so, claim by claim
     head = md[:md.index('<a id="pessimism_isp_pwp">')]
     verdicts = [r.endswith("| reproduced |") for r in rows if r.count("|") > 5 and r.endswith(
         ("| reproduced |", "| **not reproduced** |")) and "(#" not in r]
     ok, bad = sum(verdicts), len(verdicts) - sum(verdicts)
-    assert (ok, bad) == (4, 2)  # this session's run: the three speed / tilt claims and ISP's own success
+    assert (ok, bad) == (sum(got), len(got) - sum(got))  # the six claims, as decided above
     assert "| [Initial-state against point-wise pessimism (paper appendix, fig:pwp_isp)](#pessimism_isp_pwp) " \
            f"| {ok} | {bad} | 0 |" in head
     for name in study_names():

@@ -1,15 +1,15 @@
 title: "Ensemble size K × pessimism λ, learned one-step cost (paper Fig. 3b)"
 description: >-
-  The `mpc-learned-cost` baseline: the first K members of a 100-member ensemble of one-step slip
-  costs (regressed on the cost labels instead of the Bellman target), trained on the same
-  demonstrations as the value-ensemble heatmap (kxlambda_value; one collection, shared through the
-  cache), for each pessimism λ; 20 goals from the centre per cell (seed 0). The term's weight stays
-  the controller's (100). The demonstrations are those of the shipped models
-  (scripts/make-default-model.sh): 50 from the centre, 50 from the left start, 30 from the centre by
-  the hasty demonstrator, the nominal mu drawn per episode in [0.3, 1.0] (31 of the 130 slip) -- not
-  the paper's 50 from the centre, which here carry no slip (0 of 50 in this runner's smoke run; 0 of
-  16 by the hasty demonstrator), leaving a value ensemble nothing to be pessimistic about (README,
-  'Demonstrations with slips').
+  The `mpc-learned-cost` baseline: the first K members of a 100-member ensemble of one-step slip costs
+  (regressed on the cost labels instead of the Bellman target), trained on the same demonstrations as
+  the value-ensemble heatmap (kxlambda_value; one collection, shared through the cache), for each
+  pessimism λ; 20 goals from the centre per cell (seed 0). The term's weight stays the controller's
+  (100). The demonstrations are those of the shipped models (scripts/make-default-model.sh): 50 from
+  the centre, 50 from the left start, 30 from the centre by the hasty demonstrator, the nominal mu
+  drawn per episode in [0.3, 1.0] (64 of the 130 slip: 14 of the centre's, 40 of the left start's, 10
+  of the hasty ones) -- not the paper's 50 from the centre alone, which with the gentler demonstrator
+  before session 12 carried no slip (0 of 50), leaving a value ensemble nothing to be pessimistic
+  about (README, 'Demonstrations with slips').
 sweeps:
   main:
     eval: {controller: mpc-learned-cost, object: cube, episodes: 20, seed: 0, start: center}

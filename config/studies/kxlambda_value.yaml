@@ -2,17 +2,17 @@ title: "Ensemble size K × pessimism λ, value ensemble (paper Fig. 3a)"
 description: >-
   CV-MPC (`cvmpc`, initial-state pessimism) with the first K members of a 100-member value ensemble,
   for each pessimism λ; 20 random goals from the centre per cell, the same goals (seed 0) in every
-  cell, the paper cube (mu 0.3). The value-term weight is fixed at 100 (Eq. 2 has no prefactor: the
-  term's strength falls as weight / λ, as with the paper's λ alone); weight 100 at λ = 20 is the
-  shipped controller's weight / λ of 5. The demonstrations are those of the shipped models
+  cell, the paper cube (mu 0.3). The value-term weight is fixed at 200 (Eq. 2 has no prefactor: the
+  term's strength falls as weight / λ, as with the paper's λ alone); weight 200 at λ = 20 is the
+  shipped controller's weight / λ of 10. The demonstrations are those of the shipped models
   (scripts/make-default-model.sh): 50 from the centre, 50 from the left start, 30 from the centre by
-  the hasty demonstrator, the nominal mu drawn per episode in [0.3, 1.0] (31 of the 130 slip) -- not
-  the paper's 50 from the centre, which here carry no slip (0 of 50 in this runner's smoke run; 0 of
-  16 by the hasty demonstrator), leaving a value ensemble nothing to be pessimistic about (README,
-  'Demonstrations with slips').
+  the hasty demonstrator, the nominal mu drawn per episode in [0.3, 1.0] (64 of the 130 slip: 14 of
+  the centre's, 40 of the left start's, 10 of the hasty ones) -- not the paper's 50 from the centre
+  alone, which with the gentler demonstrator before session 12 carried no slip (0 of 50), leaving a
+  value ensemble nothing to be pessimistic about (README, 'Demonstrations with slips').
 sweeps:
   main:
-    eval: {controller: cvmpc, object: cube, episodes: 20, seed: 0, start: center, weight: 100.0}
+    eval: {controller: cvmpc, object: cube, episodes: 20, seed: 0, start: center, weight: 200.0}
     collect:  # the shipped models' demonstrations (scripts/make-default-model.sh), see the description
       - {episodes: 50, object: cube, start: center, seed: 0, controller: mpc-friction, mu_max: 1.0}
       - {episodes: 50, object: cube, start: left, seed: 1, controller: mpc-friction, mu_max: 1.0}

@@ -3,11 +3,11 @@ description: >-
   The same value ensemble (K = 80) blended by initial-state pessimism (`cvmpc`: log-sum-exp of the
   members' returns, Eq. 2) or point-wise pessimism (`cvmpc-pwp`: log-sum-exp at every horizon step),
   60 goals from the centre (seed 0), paired on the same goals. The demonstrations are those of the
-  shipped models (scripts/make-default-model.sh): 50 from the centre, 50 from the left start, 30
-  from the centre by the hasty demonstrator, the nominal mu drawn per episode in [0.3, 1.0] (31 of
-  the 130 slip) -- not the paper's 50 from the centre, which here carry no slip (0 of 50 in this
-  runner's smoke run; 0 of 16 by the hasty demonstrator), leaving a value ensemble nothing to be
-  pessimistic about (README, 'Demonstrations with slips').
+  shipped models (scripts/make-default-model.sh): 50 from the centre, 50 from the left start, 30 from
+  the centre by the hasty demonstrator, the nominal mu drawn per episode in [0.3, 1.0] (64 of the 130
+  slip: 14 of the centre's, 40 of the left start's, 10 of the hasty ones) -- not the paper's 50 from
+  the centre alone, which with the gentler demonstrator before session 12 carried no slip (0 of 50),
+  leaving a value ensemble nothing to be pessimistic about (README, 'Demonstrations with slips').
 paired: controller
 sweeps:
   main:
