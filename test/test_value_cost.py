@@ -110,7 +110,7 @@ def test_weight_override(panda, model_dir: Path, tmp_path: Path, capsys) -> None
     spec = load_controller_spec("cvmpc-pwp", weight=250.0, lam=5.0)
     ve = spec.value_ensemble
     assert ve is not None and ve.weight == 250.0 and ve.lam == 5.0 and ve.pessimism == "pwp"
-    assert load_controller_spec("cvmpc").value_ensemble.weight == 10.0  # the yaml; type: ignore[union-attr]
+    assert load_controller_spec("cvmpc").value_ensemble.weight == 20.0  # the yaml; type: ignore[union-attr]
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(ConfigError, match="weight must be > 0"):
             load_controller_spec("cvmpc", weight=bad)
