@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Held-out goals (seed 1; the controllers' weights and lambda were chosen on seed 0), 60 episodes
+# Held-out goals (seed 1; CV-MPC's weight was chosen on seed 3, lambda on seed 0), 60 episodes
 # each, one eval at a time -> results/heldout-seed1-*.json:
 #   mpc-friction (the demonstrator); cvmpc and cvmpc-pwp at the shipped lambda 2 / weight 20; cvmpc at
 #   the paper's lambda 20 with weight 200 (the same weight / lambda, 10).

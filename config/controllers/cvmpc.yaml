@@ -8,7 +8,7 @@ value_ensemble:
   members: 80               # K: the first K members of the model
   lam: 2.0                  # lambda, the pessimism temperature (paper: 20; see README: on our value
                             #   scale 2 with weight 10 -- the same weight / lambda as 20 / 100 -- was best
-                            #   on goal seed 0 and held-out seed 1, scripts/eval-pessimism.sh)
+                            #   on goal seed 0 and held-out seed 1 in session 9, scripts/eval-pessimism.sh)
   pessimism: isp
   weight: 20.0              # Eq. 2 has no lambda prefactor: the term's strength is weight / lambda (10); 20
                             #   against 10 held the left start on the faster approach (goal seed 3, not judged:
