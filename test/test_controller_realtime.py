@@ -37,8 +37,13 @@ SLIP_AGREEMENT = 0.002  # [m] real time vs lockstep, per goal
 SLIP_MAX = 0.01  # [m] per goal
 BRIDGE = [*node_command("sim_bridge"), "--ros-args", "--params-file", str(REPO / "config" / "sim_bridge.yaml"),
           "-p", "sync:=false"]
+# stale_timeout 0.2 s (the params file's 0.05): on this 2-core VM the simulator shares the cores with
+# the controller and the test, and on a slow minute its joint-state stream stalls for 55-93 ms
+# (session 12's bench-realtime runs); a stale halt then ends the goal and this test, which is about
+# the relay and the lockstep agreement, not about stale detection (test_controller_node.py,
+# test_hardware_safety.py check that)
 CONTROLLER = [*node_command("controller"), "--ros-args", "--params-file", str(REPO / "config" / "controller.yaml"),
-              "-p", "sync:=false", "-p", "controller:=mpc-friction"]
+              "-p", "sync:=false", "-p", "controller:=mpc-friction", "-p", "stale_timeout:=0.2"]
 
 
 def _lockstep_slips(goals: tuple[tuple[float, float, float], ...]) -> list[Any]:
