@@ -114,12 +114,14 @@ def fr3() -> None:
               f"| {num(q, 'v_max_median')} |")
 
 
-def mcnemar(b: int, c: int) -> float:
-    """Exact two-sided McNemar p-value of b : c discordant pairs (the package's sign test)."""
+def mcnemar(a: list[bool], b: list[bool]) -> tuple[int, int, float]:
+    """The discordant goals of two paired success vectors and their exact two-sided McNemar p-value
+    (the package's ``mcnemar_exact``): (A only, B only, p)."""
     sys.path.insert(0, str(root.parent))
-    from cvmpc_ros.evaluation.stats import sign_test_p
+    from cvmpc_ros.evaluation.stats import mcnemar_exact
 
-    return sign_test_p(b, c)
+    c = mcnemar_exact(a, b)
+    return c.only_a, c.only_b, c.p_value
 
 
 def pessimism() -> None:
@@ -130,11 +132,7 @@ def pessimism() -> None:
         pwp = load(root / f"pessimism-cvmpc-pwp-lam{lam}-w{w}.json")
         if isp is None or pwp is None:
             continue
-        a = [e["success"] for e in isp["episodes"]]
-        b = [e["success"] for e in pwp["episodes"]]
-        only_a = sum(x and not y for x, y in zip(a, b, strict=True))
-        only_b = sum(y and not x for x, y in zip(a, b, strict=True))
-        p = mcnemar(only_a, only_b)
+        only_a, only_b, p = mcnemar([e["success"] for e in isp["episodes"]], [e["success"] for e in pwp["episodes"]])
         ratio = float(w) / float(lam)
         print(f"| {lam} | {w} | {ratio:g} | {100 * isp['success_rate']:.1f} | {100 * pwp['success_rate']:.1f} "
               f"| {only_a} : {only_b} | {'–' if only_a + only_b == 0 else f'{p:.2g}'} |")

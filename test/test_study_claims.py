@@ -13,8 +13,8 @@ import pytest
 import yaml
 
 from cvmpc_ros.errors import ConfigError
-from cvmpc_ros.evaluation.claims import NOT_REPRODUCED, NOT_RUN, REPRODUCED, Verdict, evaluate
-from cvmpc_ros.evaluation.stats import sign_test_p, wilson_interval
+from cvmpc_ros.evaluation.claims import ALPHA, NOT_REPRODUCED, NOT_RUN, REPRODUCED, Verdict, evaluate
+from cvmpc_ros.evaluation.stats import mcnemar_exact, wilson_interval
 from cvmpc_ros.evaluation.study import load_study, study_names, write_report
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -246,11 +246,8 @@ def test_report_on_the_pessimism_json_states_the_verdicts(tmp_path: Path) -> Non
     got.append(100 * pwp_c["rate"] < 50)
     assert pwp.endswith(f"| {ours(pwp_c)} {status(got[-1])}") and "< 50" in pwp
     more = next(r for r in rows if r.startswith("| ISP succeeds more often than PWP."))
-    a, b = isp_c["success_vector"], pwp_c["success_vector"]
-    only_a = sum(x and not y for x, y in zip(a, b, strict=True))
-    only_b = sum(y and not x for x, y in zip(a, b, strict=True))
-    p = sign_test_p(only_a, only_b)
-    got.append(isp_c["successes"] > pwp_c["successes"] and p < 0.05)
+    p = mcnemar_exact(isp_c["success_vector"], pwp_c["success_vector"]).p_value
+    got.append(isp_c["successes"] > pwp_c["successes"] and p < ALPHA)
     assert f"paired p = {p:.3g} |" in more and more.endswith(status(got[-1]))
     for words, metric in (("they tilt the tray less", "alpha_max_deg"), ("a lower peak speed", "v_max"),
                           ("a lower peak angular speed", "omega_max")):
@@ -258,9 +255,8 @@ def test_report_on_the_pessimism_json_states_the_verdicts(tmp_path: Path) -> Non
         ma, mb = isp_c[metric], pwp_c[metric]  # the shipped JSON's own figures
         got.append(ma["mean"] > mb["mean"])
         assert row.endswith(status(got[-1])), row
-    tilt = next(r for r in rows if "they tilt the tray less" in r)
-    ma, mb = isp_c["alpha_max_deg"], pwp_c["alpha_max_deg"]
-    assert f"A {ma['mean']:.2f} ± {ma['sem']:.2f} deg vs B {mb['mean']:.2f} ± {mb['sem']:.2f} deg" in tilt
+        if metric == "alpha_max_deg":
+            assert f"A {ma['mean']:.2f} ± {ma['sem']:.2f} deg vs B {mb['mean']:.2f} ± {mb['sem']:.2f} deg" in row
     # the summary at the top: one row per study, linked; the studies not run say so, claim by claim
     head = md[:md.index('<a id="pessimism_isp_pwp">')]
     verdicts = [r.endswith("| reproduced |") for r in rows if r.count("|") > 5 and r.endswith(
